@@ -1,0 +1,35 @@
+# The two README commands: `make demo` (set up, then run the main job on generated sample
+# data) and `make test` (the self-contained tests). `make test-data` runs the real-data tier.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+SAMPLE := var/sample
+
+.PHONY: setup demo test test-data lint clean
+
+$(BIN)/mocap: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -e '.[dev]'
+	@touch $@
+
+setup: $(BIN)/mocap
+
+demo: setup
+	$(BIN)/mocap sample-data $(SAMPLE) --clips-per-class 6 --seed 0
+	$(BIN)/mocap info $(SAMPLE)
+	$(BIN)/mocap plot $(SAMPLE)/walk_00.bvh --out $(SAMPLE)/walk_00.png
+
+test: setup lint
+	$(BIN)/python -m pytest -m "not data" -q
+
+test-data: setup
+	$(BIN)/python -m pytest -m data -q
+
+lint: setup
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/mypy
+
+clean:
+	rm -rf $(VENV) var .pytest_cache .mypy_cache .ruff_cache .hypothesis

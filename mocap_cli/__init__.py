@@ -1,0 +1,1 @@
+"""Command-line interface of mocap-service (the ``mocap`` console script)."""

@@ -1,0 +1,3 @@
+from mocap_cli.app import main
+
+main()

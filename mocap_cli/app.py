@@ -1,0 +1,251 @@
+"""The ``mocap`` command line (Typer). Each command is a thin layer over library functions."""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Iterator
+from enum import StrEnum
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from motion.errors import MotionError
+
+app = typer.Typer(
+    name="mocap",
+    help="Motion-capture retrieval, variation synthesis and Kinect posture correction.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+)
+console = Console()
+err_console = Console(stderr=True)
+
+MOTION_SUFFIXES = {".bvh", ".trc", ".jsonl", ".ndjson", ".txt"}
+
+
+class ConvertTarget(StrEnum):
+    bvh = "bvh"
+    kinect_jsonl = "kinect-jsonl"
+
+
+class NormMode(StrEnum):
+    clip = "clip"
+    frame = "frame"
+
+
+def _fail(exc: MotionError) -> typer.Exit:
+    """Print a domain error as ``error (Kind): file:line: reason``; the caller raises the exit."""
+    err_console.print(f"[red]error[/red] ({exc.kind}): {exc}", highlight=False, soft_wrap=True)
+    return typer.Exit(code=2)
+
+
+def _motion_files(paths: list[Path]) -> Iterator[Path]:
+    for path in paths:
+        if path.is_dir():
+            yield from sorted(p for p in path.rglob("*") if p.suffix.lower() in MOTION_SUFFIXES)
+        else:
+            yield path
+
+
+@app.command("sample-data")
+def sample_data(
+    out_dir: Annotated[Path, typer.Argument(help="Folder to write the clips and labels.csv to")],
+    clips_per_class: Annotated[int, typer.Option(min=1, max=200)] = 6,
+    seed: Annotated[int, typer.Option()] = 0,
+) -> None:
+    """Write a labelled library of generated BVH clips (the demo and test library)."""
+    from motion.sample_data import CLASSES, generate_library
+
+    clips = generate_library(out_dir, clips_per_class=clips_per_class, seed=seed, progress=True)
+    console.print(
+        f"wrote {len(clips)} clips ({len(CLASSES)} classes x {clips_per_class}) and "
+        f"labels.csv to {out_dir}"
+    )
+
+
+def describe(path: Path) -> dict[str, Any]:
+    """What ``mocap info`` reports for one file (also its ``--json`` output)."""
+    from motion.clip import BvhClip
+    from motion.formats import detect_format, read_motion
+    from motion.mapping import map_to_common
+    from motion.normalise import normalise
+    from motion.pipeline import to_points
+
+    motion = read_motion(path)
+    points = to_points(motion)
+    info: dict[str, Any] = {
+        "file": str(path),
+        "format": detect_format(path),
+        "joints": len(motion.joints) if isinstance(motion, BvhClip) else len(points.names),
+        "frames": points.n_frames,
+        "fps": round(points.fps, 4),
+        "duration_s": round(points.n_frames / points.fps, 3),
+    }
+    if isinstance(motion, BvhClip):
+        info["channels"] = int(motion.values.shape[1])
+    common = map_to_common(points)
+    normalised = normalise(common, mode="frame")
+    info.update(
+        units=normalised.transform.units,
+        units_declared=common.units is not None,
+        up_axis=normalised.transform.up.label,
+        mapping=common.report.as_dict(),
+        frames_with_missing_joints=int((~normalised.valid).sum()),
+    )
+    return info
+
+
+@app.command("info")
+def info(
+    paths: Annotated[list[Path], typer.Argument(help="Motion files or folders of them")],
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON")] = False,
+) -> None:
+    """Format, joints, frames, fps, units and up axis found, and the skeleton mapping."""
+    reports: list[dict[str, Any]] = []
+    failures = 0
+    for path in _motion_files(paths):
+        try:
+            reports.append(describe(path))
+        except MotionError as exc:
+            failures += 1
+            reports.append({"file": str(path), "error": exc.kind, "detail": str(exc)})
+            if not as_json:
+                _fail(exc)
+    if not reports:
+        err_console.print("error: no motion files found")
+        raise typer.Exit(code=2)
+    if as_json:
+        payload: Any = reports[0] if len(reports) == 1 else reports
+        sys.stdout.write(json.dumps(payload, indent=2) + "\n")
+    elif len(reports) == 1 and "error" not in reports[0]:
+        _print_one(reports[0])
+    else:
+        _print_table(reports)
+    if failures:
+        raise typer.Exit(code=2)
+
+
+def _print_one(report: dict[str, Any]) -> None:
+    table = Table(show_header=False, title=report["file"])
+    for key in (
+        "format",
+        "joints",
+        "channels",
+        "frames",
+        "fps",
+        "duration_s",
+        "units",
+        "up_axis",
+        "frames_with_missing_joints",
+    ):
+        if key in report:
+            table.add_row(key, str(report[key]))
+    mapping = report["mapping"]
+    table.add_row("mapping", f"{mapping['table']}: {mapping['mapped']}/{mapping['of']} joints")
+    for target, source in mapping["sources"].items():
+        table.add_row(f"  {target}", source)
+    if mapping["unused_source_points"]:
+        table.add_row("unused", ", ".join(mapping["unused_source_points"]))
+    console.print(table)
+
+
+def _print_table(reports: list[dict[str, Any]]) -> None:
+    table = Table("file", "format", "joints", "frames", "fps", "units", "up", "mapping")
+    for r in reports:
+        if "error" in r:
+            table.add_row(Path(r["file"]).name, f"[red]{r['error']}[/red]", "", "", "", "", "", "")
+            continue
+        table.add_row(
+            Path(r["file"]).name,
+            r["format"],
+            str(r["joints"]),
+            str(r["frames"]),
+            str(r["fps"]),
+            r["units"],
+            r["up_axis"],
+            f"{r['mapping']['table']} {r['mapping']['mapped']}/20",
+        )
+    console.print(table)
+    ok = sum("error" not in r for r in reports)
+    console.print(f"{ok} of {len(reports)} files read and mapped onto the 20 common joints")
+
+
+@app.command("convert")
+def convert(
+    path: Annotated[Path, typer.Argument(help="Input motion file")],
+    out: Annotated[Path, typer.Argument(help="Output file")],
+    to: Annotated[ConvertTarget, typer.Option("--to", help="Output format")],
+) -> None:
+    """Convert a motion to BVH (common 20-joint skeleton) or Kinect JSON lines."""
+    from motion.bvh_export import positions_to_bvh
+    from motion.clip import BvhClip, PointMotion
+    from motion.formats import read_motion
+    from motion.formats.bvh import write_bvh
+    from motion.formats.kinect_jsonl import write_kinect_jsonl
+    from motion.mapping import map_to_common
+    from motion.normalise import normalise
+    from motion.pipeline import to_points
+    from motion.skeleton import JOINTS
+
+    try:
+        motion = read_motion(path)
+        if to is ConvertTarget.bvh and isinstance(motion, BvhClip):
+            write_bvh(motion, out)
+        else:
+            common = map_to_common(to_points(motion))
+            normalised = normalise(common, mode="clip")
+            if to is ConvertTarget.bvh:
+                write_bvh(positions_to_bvh(normalised.world_positions, fps=common.fps), out)
+            else:
+                metres = normalised.world_positions / 100.0
+                tracking = np.where(normalised.filled, 0, common.tracking).astype(np.int8)
+                write_kinect_jsonl(
+                    PointMotion(
+                        names=list(JOINTS),
+                        positions=metres,
+                        fps=common.fps,
+                        tracking=tracking,
+                        skeleton="kinect_v1",
+                        units="m",
+                    ),
+                    out,
+                )
+    except MotionError as exc:
+        raise _fail(exc) from exc
+    console.print(f"wrote {out}")
+
+
+@app.command("plot")
+def plot(
+    path: Annotated[Path, typer.Argument(help="Motion file")],
+    out: Annotated[Path, typer.Option("--out", help="PNG to write")],
+    panels: Annotated[int, typer.Option(min=1, max=32)] = 8,
+    mode: Annotated[NormMode, typer.Option(help="Normalisation mode")] = NormMode.clip,
+) -> None:
+    """A filmstrip of stick figures of the normalised 20-joint skeleton."""
+    from motion.pipeline import read_normalised
+    from motion.plot import plot_filmstrip
+
+    try:
+        normalised = read_normalised(path, mode=mode.value)
+    except MotionError as exc:
+        raise _fail(exc) from exc
+    # Keep the root's height so that jumps and squats show; travel is removed per panel.
+    lifted = normalised.positions.copy()
+    lifted[..., 1] += normalised.root_trajectory[:, None, 1]
+    plot_filmstrip(lifted, out, fps=normalised.fps, title=path.name, n_panels=panels)
+    console.print(f"wrote {out}")
+
+
+def main() -> None:
+    """Console-script entry point: domain errors become a message and exit code 2."""
+    try:
+        app()
+    except MotionError as exc:
+        err_console.print(f"[red]error[/red] ({exc.kind}): {exc}", highlight=False)
+        sys.exit(2)

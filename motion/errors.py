@@ -1,0 +1,64 @@
+"""One error hierarchy for the domain core; the service maps each kind to an HTTP status."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class MotionError(Exception):
+    """Base class of every error the domain core raises on purpose."""
+
+    kind = "MotionError"
+
+
+class MotionFormatError(MotionError):
+    """A file that cannot be read as the format it claims to be.
+
+    Parameters
+    ----------
+    reason : str
+        What is wrong, in words a user can act on.
+    file : str or Path, optional
+        The file (or a name for an in-memory source such as an upload).
+    line : int, optional
+        1-based line number where the problem was found.
+    """
+
+    kind = "MotionFormatError"
+
+    def __init__(self, reason: str, *, file: str | Path | None = None, line: int | None = None):
+        self.reason = reason
+        self.file = str(file) if file is not None else None
+        self.line = line
+        super().__init__(self.__str__())
+
+    def __str__(self) -> str:
+        where = self.file or "<input>"
+        if self.line is not None:
+            where = f"{where}:{self.line}"
+        return f"{where}: {self.reason}"
+
+
+class LimitExceededError(MotionFormatError):
+    """An input that is larger than a configured limit (size, joints, frames, nesting)."""
+
+    kind = "LimitExceeded"
+
+
+class SkeletonMappingError(MotionError):
+    """A source skeleton that cannot be mapped onto the common 20-joint skeleton."""
+
+    kind = "SkeletonMappingError"
+
+    def __init__(self, reason: str, *, missing: list[str] | None = None):
+        self.missing = list(missing or [])
+        detail = reason
+        if self.missing:
+            detail = f"{reason}; missing joints: {', '.join(self.missing)}"
+        super().__init__(detail)
+
+
+class NormalisationError(MotionError):
+    """A motion that cannot be normalised (for example: no valid frame at all)."""
+
+    kind = "NormalisationError"

@@ -1,0 +1,172 @@
+"""Readers and writers of motion files, and :func:`read_motion`, which picks the reader.
+
+Formats: ``"bvh"`` (:mod:`.bvh`), ``"trc"`` (:mod:`.trc`), ``"kinect-jsonl"``
+(:mod:`.kinect_jsonl`) and ``"msr-action3d"`` (:mod:`.msr_action3d`).
+
+The format is taken from the extension of ``name`` or of the path when it is a known one;
+otherwise (bytes without a name, an unknown extension, or ``.txt``, which says little) the
+beginning of the content decides. A ``.txt`` file whose content is not recognised is read as
+MSR Action3D, the only ``.txt`` format.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+from motion.clip import BvhClip, PointMotion
+from motion.errors import MotionFormatError
+from motion.formats._text import Source
+from motion.formats.bvh import read_bvh
+from motion.formats.kinect_jsonl import read_kinect_jsonl
+from motion.formats.msr_action3d import read_msr_action3d
+from motion.formats.trc import read_trc
+from motion.limits import DEFAULT_LIMITS, ReadLimits
+
+Reader = Callable[..., BvhClip | PointMotion]
+
+READERS: dict[str, Reader] = {
+    "bvh": read_bvh,
+    "trc": read_trc,
+    "kinect-jsonl": read_kinect_jsonl,
+    "msr-action3d": read_msr_action3d,
+}
+FORMATS: tuple[str, ...] = tuple(READERS)
+
+EXTENSIONS: dict[str, str] = {
+    ".bvh": "bvh",
+    ".trc": "trc",
+    ".jsonl": "kinect-jsonl",
+    ".ndjson": "kinect-jsonl",
+}
+_SNIFF_BYTES = 64 * 1024
+
+__all__ = [
+    "EXTENSIONS",
+    "FORMATS",
+    "READERS",
+    "Source",
+    "detect_format",
+    "read_motion",
+    "sniff_format",
+]
+
+
+def _head(source: Source, display: str) -> str:
+    """The first few kilobytes of the source as text."""
+    if isinstance(source, bytes):
+        data = source[:_SNIFF_BYTES]
+    else:
+        try:
+            with Path(source).open("rb") as fh:
+                data = fh.read(_SNIFF_BYTES)
+        except OSError as exc:
+            raise MotionFormatError(
+                f"cannot read file: {exc.strerror or exc}", file=display
+            ) from exc
+    return data.decode("utf-8-sig", errors="replace")
+
+
+def _is_number(token: str) -> bool:
+    try:
+        float(token)
+    except ValueError:
+        return False
+    return True
+
+
+def sniff_format(text: str) -> str | None:
+    """The format the beginning of a file looks like, or ``None``.
+
+    Parameters
+    ----------
+    text : str
+        The first lines of the file (a partial last line is ignored).
+    """
+    lines = (line.strip() for line in text.replace("\r", "\n").split("\n"))
+    # BVH exporters may open with comment lines; no other format starts with one.
+    first = next((line for line in lines if line and not line.startswith(("#", "//"))), "")
+    if first.upper().startswith("HIERARCHY"):
+        return "bvh"
+    if first.startswith(("PathFileType", "Frame#")):
+        return "trc"
+    if first.startswith("{"):
+        return "kinect-jsonl"
+    tokens = first.split()
+    if len(tokens) == 4 and all(_is_number(t) for t in tokens):
+        return "msr-action3d"
+    return None
+
+
+def _display_name(source: Source, name: str | None) -> str:
+    if name is not None:
+        return name
+    return "<upload>" if isinstance(source, bytes) else str(source)
+
+
+def detect_format(source: Source, *, name: str | None = None) -> str:
+    """Name the format of a file: one of :data:`FORMATS`.
+
+    Parameters
+    ----------
+    source : path or bytes
+    name : str, optional
+        File name of an upload (its extension is used like a path's).
+
+    Raises
+    ------
+    MotionFormatError
+        When neither the extension nor the content is recognised.
+    """
+    display = _display_name(source, name)
+    suffix = Path(display).suffix.lower()
+    if suffix in EXTENSIONS:
+        return EXTENSIONS[suffix]
+    sniffed = sniff_format(_head(source, display))
+    if sniffed is not None:
+        return sniffed
+    if suffix == ".txt":
+        return "msr-action3d"
+    raise MotionFormatError(
+        "unknown motion format (expected BVH, TRC, Kinect JSON lines or MSR Action3D)",
+        file=display,
+    )
+
+
+def read_motion(
+    source: Source,
+    *,
+    name: str | None = None,
+    fmt: str | None = None,
+    limits: ReadLimits = DEFAULT_LIMITS,
+) -> BvhClip | PointMotion:
+    """Read a motion file of any supported format.
+
+    Parameters
+    ----------
+    source : path or bytes
+    name : str, optional
+        Name used for the extension and in error messages.
+    fmt : str, optional
+        One of :data:`FORMATS`, to skip detection.
+    limits : ReadLimits
+
+    Returns
+    -------
+    BvhClip or PointMotion
+        A :class:`BvhClip` for BVH, a :class:`PointMotion` for the others.
+
+    Raises
+    ------
+    MotionFormatError
+        An unknown ``fmt`` or format, or anything the chosen reader refuses.
+    """
+    if fmt is None:
+        fmt = detect_format(source, name=name)
+    reader = READERS.get(fmt)
+    if reader is None:
+        raise MotionFormatError(
+            f"unknown format {fmt!r}, expected one of {', '.join(FORMATS)}",
+            file=_display_name(source, name),
+        )
+    return reader(source, name=name, limits=limits)

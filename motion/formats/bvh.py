@@ -1,0 +1,433 @@
+"""BVH (Biovision Hierarchy) reader and writer.
+
+Accepted dialects: 3- or 6-channel joints anywhere in the hierarchy (position channels on a
+non-root joint replace its offset), any rotation order per joint, tabs or spaces, CRLF, End
+Sites, several roots, ``#``/``//`` comments and blank lines anywhere. Every malformed input raises
+:class:`~motion.errors.MotionFormatError` with the file and line; every size is bounded by
+:class:`~motion.limits.ReadLimits`.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+
+from motion.clip import ALL_CHANNELS, BvhClip, BvhJoint, FloatArray
+from motion.errors import LimitExceededError, MotionFormatError
+from motion.formats._text import Source, load_text, strip_comment
+from motion.limits import DEFAULT_LIMITS, ReadLimits
+
+_CHANNEL_LOOKUP = {c.lower(): c for c in ALL_CHANNELS}
+
+
+class _Tokens:
+    """Lazy tokens of the HIERARCHY section with line numbers; braces are tokens of their own.
+
+    Lazy so that a hostile hierarchy fails on its depth or joint limit before it is tokenised
+    whole.
+    """
+
+    def __init__(self, lines: list[str], first_line: int, file: str):
+        self.lines = lines
+        self.first_line = first_line
+        self.file = file
+        self.row = 0
+        self.buffer: list[str] = []
+        self.buffer_line = first_line
+        self.last_line = first_line + max(len(lines) - 1, 0)
+
+    def _fill(self) -> bool:
+        while not self.buffer:
+            if self.row >= len(self.lines):
+                return False
+            line = strip_comment(self.lines[self.row]).replace("{", " { ").replace("}", " } ")
+            self.buffer = line.split()[::-1]
+            self.buffer_line = self.first_line + self.row
+            self.row += 1
+        return True
+
+    def error(self, reason: str, line: int | None = None) -> MotionFormatError:
+        return MotionFormatError(reason, file=self.file, line=line or self.line())
+
+    def line(self) -> int:
+        return self.buffer_line if self._fill() else self.last_line
+
+    def peek(self) -> str | None:
+        return self.buffer[-1] if self._fill() else None
+
+    def next(self, what: str) -> str:
+        if not self._fill():
+            raise self.error(f"unexpected end of HIERARCHY, expected {what}")
+        return self.buffer.pop()
+
+    def expect(self, literal: str) -> None:
+        line = self.line()
+        tok = self.next(repr(literal))
+        if tok.upper() != literal.upper():
+            raise self.error(f"expected {literal!r}, found {tok!r}", line)
+
+    def rest_of_line(self, what: str) -> str:
+        """Join the tokens up to the end of the current line or the next brace (joint names)."""
+        if not self._fill():
+            raise self.error(f"unexpected end of HIERARCHY, expected {what}")
+        line = self.buffer_line
+        parts: list[str] = []
+        while self.buffer and self.buffer[-1] not in "{}":
+            parts.append(self.buffer.pop())
+        if not parts:
+            raise self.error(f"expected {what}", line)
+        return " ".join(parts)
+
+    def number(self, what: str) -> float:
+        line = self.line()
+        tok = self.next(what)
+        try:
+            value = float(tok)
+        except ValueError:
+            raise self.error(f"expected a number for {what}, found {tok!r}", line) from None
+        if not math.isfinite(value):
+            raise self.error(f"{what} is not finite ({tok})", line)
+        return value
+
+
+class _HierarchyParser:
+    def __init__(self, tokens: _Tokens, limits: ReadLimits):
+        self.t = tokens
+        self.limits = limits
+        self.joints: list[BvhJoint] = []
+        self.n_channels = 0
+
+    def parse(self) -> list[BvhJoint]:
+        self.t.expect("HIERARCHY")
+        while self.t.peek() is not None:
+            line = self.t.line()
+            tok = self.t.next("ROOT")
+            if tok.upper() != "ROOT":
+                raise self.t.error(f"expected 'ROOT', found {tok!r}", line)
+            self._joint(parent=-1, depth=1)
+        if not self.joints:
+            raise self.t.error("HIERARCHY has no ROOT")
+        return self.joints
+
+    def _offset(self) -> FloatArray:
+        self.t.expect("OFFSET")
+        return np.array(
+            [self.t.number("OFFSET x"), self.t.number("OFFSET y"), self.t.number("OFFSET z")]
+        )
+
+    def _channels(self) -> tuple[str, ...]:
+        line = self.t.line()
+        self.t.expect("CHANNELS")
+        count_tok = self.t.next("channel count")
+        count = _whole_number(count_tok)
+        if count is None:
+            raise self.t.error(f"expected a channel count, found {count_tok!r}", line)
+        if count > self.limits.max_channels_per_joint:
+            raise LimitExceededError(
+                f"{count} channels on one joint, at most {self.limits.max_channels_per_joint}",
+                file=self.t.file,
+                line=line,
+            )
+        names: list[str] = []
+        for _ in range(count):
+            cline = self.t.line()
+            raw = self.t.next("channel name")
+            name = _CHANNEL_LOOKUP.get(raw.lower())
+            if name is None:
+                raise self.t.error(f"unknown channel {raw!r}", cline)
+            if name in names:
+                raise self.t.error(f"channel {name} appears twice on one joint", cline)
+            names.append(name)
+        return tuple(names)
+
+    def _joint(self, parent: int, depth: int) -> None:
+        if depth > self.limits.max_depth:
+            raise LimitExceededError(
+                f"hierarchy nested deeper than {self.limits.max_depth}",
+                file=self.t.file,
+                line=self.t.line(),
+            )
+        if len(self.joints) >= self.limits.max_joints:
+            raise LimitExceededError(
+                f"more than {self.limits.max_joints} joints", file=self.t.file, line=self.t.line()
+            )
+        name = self.t.rest_of_line("a joint name")
+        self.t.expect("{")
+        offset = self._offset()
+        channels: tuple[str, ...] = ()
+        if (self.t.peek() or "").upper() == "CHANNELS":
+            channels = self._channels()
+        index = len(self.joints)
+        self.joints.append(BvhJoint(name=name, parent=parent, offset=offset, channels=channels))
+        self.n_channels += len(channels)
+        end_site: FloatArray | None = None
+        while True:
+            line = self.t.line()
+            tok = self.t.next("'}'")
+            upper = tok.upper()
+            if tok == "}":
+                break
+            if upper == "JOINT":
+                self._joint(parent=index, depth=depth + 1)
+            elif upper == "END":
+                self.t.expect("Site")
+                self.t.expect("{")
+                site = self._offset()
+                self.t.expect("}")
+                if end_site is not None:
+                    raise self.t.error(f"joint {name!r} has two End Sites", line)
+                end_site = site
+            else:
+                raise self.t.error(f"expected 'JOINT', 'End Site' or '}}', found {tok!r}", line)
+        if end_site is not None:
+            self.joints[index] = BvhJoint(name, parent, offset, channels, end_site)
+
+
+def _whole_number(token: str) -> int | None:
+    """The value of a plain ASCII digit string, else None.
+
+    ``str.isdigit`` accepts digits ``int`` refuses (``"²"``), and ``int`` refuses more than 4300
+    digits; strings of more than 18 significant digits come back as 10**18, beyond every limit.
+    """
+    if not (token.isascii() and token.isdigit()):
+        return None
+    digits = token.lstrip("0") or "0"
+    return int(digits) if len(digits) <= 18 else 10**18
+
+
+def _last_line(lines: list[str]) -> int:
+    """1-based number of the last line (a final newline does not start another line)."""
+    return len(lines) - 1 if len(lines) > 1 and lines[-1] == "" else len(lines)
+
+
+def _motion_header(
+    lines: list[str], start: int, file: str, limits: ReadLimits, n_channels: int
+) -> tuple[int, float, int]:
+    """Parse ``Frames:`` and ``Frame Time:``; return (frames, frame_time, index of first data)."""
+    frames: int | None = None
+    frame_time: float | None = None
+    i = start
+    while i < len(lines) and (frames is None or frame_time is None):
+        line = strip_comment(lines[i])
+        lineno = i + 1
+        i += 1
+        if not line:
+            continue
+        key, sep, value = line.partition(":")
+        key_norm = " ".join(key.lower().split())
+        if not sep or key_norm not in ("frames", "frame time"):
+            expected = "Frames:" if frames is None else "Frame Time:"
+            raise MotionFormatError(
+                f"expected {expected!r}, found {line[:40]!r}", file=file, line=lineno
+            )
+        value = value.strip()
+        if key_norm == "frames":
+            frames = _whole_number(value)
+            if frames is None:
+                raise MotionFormatError(
+                    f"Frames must be a whole number, found {value!r}", file=file, line=lineno
+                )
+            refused = limits.check_frames(frames, n_channels)
+            if refused:
+                raise LimitExceededError(refused, file=file, line=lineno)
+        else:
+            try:
+                frame_time = float(value)
+            except ValueError:
+                raise MotionFormatError(
+                    f"Frame Time must be a number, found {value!r}", file=file, line=lineno
+                ) from None
+            if not math.isfinite(frame_time) or frame_time <= 0:
+                raise MotionFormatError(
+                    f"Frame Time must be positive, found {value}", file=file, line=lineno
+                )
+    if frames is None or frame_time is None:
+        missing = "Frames:" if frames is None else "Frame Time:"
+        raise MotionFormatError(
+            f"MOTION section has no {missing!r}", file=file, line=_last_line(lines)
+        )
+    return frames, frame_time, i
+
+
+def _data_rows(lines: list[str], start: int) -> Iterator[tuple[int, str]]:
+    for i in range(start, len(lines)):
+        line = strip_comment(lines[i])
+        if line:
+            yield i + 1, line
+
+
+def _parse_values(
+    lines: list[str], start: int, frames: int, n_channels: int, file: str, limits: ReadLimits
+) -> FloatArray:
+    # A row of n values takes at least 2n characters with its separators, so a short file that
+    # declares many frames cannot make us allocate more than its own text could fill.
+    if n_channels:
+        chars = sum(len(line) + 1 for line in lines[start:])
+        capacity = min(frames, chars // (2 * n_channels))
+    else:
+        capacity = frames
+    values = np.empty((capacity, n_channels), dtype=np.float64)
+    row = 0
+    for lineno, line in _data_rows(lines, start):
+        if len(line) > limits.max_line_chars:
+            raise LimitExceededError(
+                f"line longer than {limits.max_line_chars} characters", file=file, line=lineno
+            )
+        if row >= frames:
+            raise MotionFormatError(
+                f"more frame lines than the {frames} declared", file=file, line=lineno
+            )
+        tokens = line.split()
+        if len(tokens) != n_channels:
+            raise MotionFormatError(
+                f"frame {row + 1} has {len(tokens)} values, the hierarchy declares {n_channels}",
+                file=file,
+                line=lineno,
+            )
+        try:
+            values[row] = np.array(tokens, dtype=np.float64)
+        except ValueError:
+            bad = next(t for t in tokens if not _is_float(t))
+            raise MotionFormatError(f"not a number: {bad[:40]!r}", file=file, line=lineno) from None
+        if not np.all(np.isfinite(values[row])):
+            raise MotionFormatError(
+                f"frame {row + 1} has a NaN or infinite value", file=file, line=lineno
+            )
+        row += 1
+    if row != frames and n_channels:  # without channels, frame lines are blank (and skipped)
+        raise MotionFormatError(
+            f"{frames} frames declared, {row} found", file=file, line=_last_line(lines)
+        )
+    return values
+
+
+def _is_float(token: str) -> bool:
+    try:
+        float(token)
+    except ValueError:
+        return False
+    return True
+
+
+def read_bvh(
+    source: Source, *, name: str | None = None, limits: ReadLimits = DEFAULT_LIMITS
+) -> BvhClip:
+    """Read a BVH file (a path, or the raw bytes of an upload).
+
+    Parameters
+    ----------
+    source : path or bytes
+    name : str, optional
+        Name used in error messages (defaults to the path, or ``<upload>`` for bytes).
+    limits : ReadLimits
+
+    Returns
+    -------
+    BvhClip
+
+    Raises
+    ------
+    MotionFormatError
+        Anything malformed, with file and line; :class:`LimitExceededError` for sizes.
+    """
+    text, file = load_text(source, name=name, limits=limits)
+    lines = text.split("\n")
+    motion_at = next(
+        (i for i, line in enumerate(lines) if strip_comment(line).upper() == "MOTION"), None
+    )
+    if motion_at is None:
+        raise MotionFormatError(
+            "no MOTION section (is this a BVH file?)", file=file, line=_last_line(lines)
+        )
+    first = next((i for i in range(motion_at) if strip_comment(lines[i])), motion_at)
+    tokens = _Tokens(lines[first:motion_at], first + 1, file)
+    if tokens.peek() is None:
+        raise MotionFormatError("no HIERARCHY section before MOTION", file=file, line=motion_at + 1)
+    parser = _HierarchyParser(tokens, limits)
+    joints = parser.parse()
+    frames, frame_time, data_start = _motion_header(
+        lines, motion_at + 1, file, limits, parser.n_channels
+    )
+    values = _parse_values(lines, data_start, frames, parser.n_channels, file, limits)
+    return BvhClip(joints=joints, values=values, frame_time=frame_time)
+
+
+def _fmt(value: float) -> str:
+    return repr(float(value))
+
+
+_UNWRITABLE_NAME = re.compile(r"[{}#]|//|\s\s|^\s|\s$|[\n\r\t]")
+
+
+def _check_writable(clip: BvhClip) -> None:
+    """Refuse what the format cannot carry, so that every written file reads back."""
+    for joint in clip.joints:
+        if not joint.name or _UNWRITABLE_NAME.search(joint.name):
+            raise ValueError(f"joint name {joint.name!r} cannot be written to BVH")
+    expected = sum(len(j.channels) for j in clip.joints)
+    if clip.values.ndim != 2 or clip.values.shape[1] != expected:
+        raise ValueError(
+            f"values have shape {clip.values.shape}, the hierarchy needs {expected} columns"
+        )
+    if not np.all(np.isfinite(clip.values)):
+        raise ValueError("values contain NaN or infinity")
+    if not (math.isfinite(clip.frame_time) and clip.frame_time > 0):
+        raise ValueError(f"frame time must be positive, not {clip.frame_time}")
+
+
+def format_bvh(clip: BvhClip) -> str:
+    """Render a clip as BVH text; ``read_bvh(format_bvh(c))`` reproduces ``c`` exactly.
+
+    Raises
+    ------
+    ValueError
+        For a clip the format cannot carry (names with braces, comment markers or runs of
+        white space; non-finite values; a values table that does not fit the hierarchy).
+    """
+    _check_writable(clip)
+    children: dict[int, list[int]] = {i: [] for i in range(-1, len(clip.joints))}
+    for i, joint in enumerate(clip.joints):
+        children[joint.parent].append(i)
+    out: list[str] = ["HIERARCHY"]
+    emitted: list[int] = []
+
+    def emit(i: int, depth: int) -> None:
+        joint = clip.joints[i]
+        emitted.append(i)
+        pad = "\t" * depth
+        keyword = "ROOT" if joint.parent < 0 else "JOINT"
+        out.append(f"{pad}{keyword} {joint.name}")
+        out.append(f"{pad}{{")
+        out.append(f"{pad}\tOFFSET {' '.join(_fmt(v) for v in joint.offset)}")
+        if joint.channels:
+            out.append(f"{pad}\tCHANNELS {len(joint.channels)} {' '.join(joint.channels)}")
+        for child in children[i]:
+            emit(child, depth + 1)
+        if joint.end_site is not None:
+            out.append(f"{pad}\tEnd Site")
+            out.append(f"{pad}\t{{")
+            out.append(f"{pad}\t\tOFFSET {' '.join(_fmt(v) for v in joint.end_site)}")
+            out.append(f"{pad}\t}}")
+        out.append(f"{pad}}}")
+
+    for root in children[-1]:
+        emit(root, 0)
+    if emitted != list(range(len(clip.joints))):
+        raise ValueError("joints must be in depth-first order (each parent before its subtree)")
+    out.append("MOTION")
+    out.append(f"Frames: {clip.n_frames}")
+    out.append(f"Frame Time: {_fmt(clip.frame_time)}")
+    out.extend(" ".join(map(repr, row)) for row in clip.values.tolist())
+    return "\n".join(out) + "\n"
+
+
+def write_bvh(clip: BvhClip, path: str | os.PathLike[str]) -> Path:
+    """Write ``clip`` to ``path`` (parents of the path must exist) and return the path."""
+    target = Path(path)
+    target.write_text(format_bvh(clip), encoding="utf-8")
+    return target

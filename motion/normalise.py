@@ -1,0 +1,285 @@
+"""Normalisation onto the common space (SPEC §0; thesis eq. 3.2–3.3 and §5.1).
+
+Steps, in order: fill missing joints; convert to Y-up centimetres (units and up axis detected
+unless given); mirror a left-handed source if asked; retarget to the canonical bone lengths walking
+from the root; remove the root translation and the rotation about the vertical axis, either
+
+- per **frame**: every pose root-centred and facing +Z (what posture correction needs), or
+- per **clip**: the first frame's root position and facing removed from every frame; joints are
+  given relative to the root, and the root's trajectory and velocity are kept, so turning and
+  travel survive (what retrieval needs).
+
+The applied transform is kept, so a result can be mapped back to the source's space.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from motion import skeleton
+from motion.clip import FloatArray
+from motion.errors import NormalisationError
+from motion.mapping import CommonMotion
+from motion.units import CM_PER_UNIT, UpAxis, detect_units, detect_up_axis, unit_name
+
+Mode = Literal["frame", "clip"]
+MODES: tuple[Mode, ...] = ("frame", "clip")
+_DEGENERATE = 1e-6
+
+
+@dataclass(frozen=True)
+class NormalisationTransform:
+    """What normalisation applied; ``world = R_up⁻¹ · M · (Ry(yaw_t) · p + origin_t) / scale``.
+
+    Attributes
+    ----------
+    units : str
+        The source's unit (``cm``, ``m``, ``mm``, ``in``, ``cmu``).
+    scale : float
+        Centimetres per source unit.
+    up : UpAxis
+    mirrored : bool
+        Whether X was negated to make a left-handed source right-handed.
+    yaw : ndarray of shape (n_frames,)
+        Facing angle removed per frame (radians about +Y; constant in clip mode).
+    origin : ndarray of shape (n_frames, 3)
+        Root position removed per frame, in Y-up centimetres.
+    """
+
+    units: str
+    scale: float
+    up: UpAxis
+    mirrored: bool
+    yaw: FloatArray
+    origin: FloatArray
+
+    def to_source(self, positions: FloatArray) -> FloatArray:
+        """Map normalised positions of shape (n_frames, n_points, 3) back to source space."""
+        world = _rotate_yaw(positions, self.yaw) + self.origin[:, None, :]
+        if self.mirrored:
+            world = world * np.array([-1.0, 1.0, 1.0])
+        return np.asarray(world @ self.up.rotation / self.scale, dtype=np.float64)
+
+
+@dataclass
+class NormalisedMotion:
+    """A motion in the common space: cm, Y up, facing +Z, canonical bone lengths.
+
+    Attributes
+    ----------
+    positions : ndarray of shape (n_frames, 20, 3)
+        Joint positions relative to the root (the root is at the origin in every frame).
+    root_trajectory : ndarray of shape (n_frames, 3)
+        Root position in the clip's frame (clip mode); zeros in frame mode.
+    fps : float
+    mode : {"frame", "clip"}
+    tracking : ndarray of shape (n_frames, 20) of int8
+    filled : ndarray of shape (n_frames, 20) of bool
+        Joints that were missing in the source and were interpolated.
+    valid : ndarray of shape (n_frames,) of bool
+        Frames in which the source had every joint.
+    transform : NormalisationTransform
+    """
+
+    positions: FloatArray
+    root_trajectory: FloatArray
+    fps: float
+    mode: Mode
+    tracking: NDArray[np.int8]
+    filled: NDArray[np.bool_]
+    valid: NDArray[np.bool_]
+    transform: NormalisationTransform
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.positions.shape[0])
+
+    @property
+    def world_positions(self) -> FloatArray:
+        """Joint positions including the root trajectory, shape (n_frames, 20, 3)."""
+        return self.positions + self.root_trajectory[:, None, :]
+
+    def root_velocity(self) -> FloatArray:
+        """Root velocity in cm/s, shape (n_frames, 3) (the first frame repeats the second)."""
+        if self.n_frames < 2:
+            return np.zeros((self.n_frames, 3))
+        vel = np.diff(self.root_trajectory, axis=0) * self.fps
+        return np.concatenate([vel[:1], vel], axis=0)
+
+    def frame_vectors(self, *, root_velocity: bool | None = None) -> FloatArray:
+        """Per-frame feature vectors: the 60 joint coordinates, plus 3 of root velocity.
+
+        Parameters
+        ----------
+        root_velocity : bool, optional
+            Append the root velocity; by default only in clip mode.
+
+        Returns
+        -------
+        ndarray of shape (n_frames, 60) or (n_frames, 63)
+        """
+        flat = self.positions.reshape(self.n_frames, -1)
+        if root_velocity is None:
+            root_velocity = self.mode == "clip"
+        if root_velocity:
+            flat = np.concatenate([flat, self.root_velocity()], axis=1)
+        return flat
+
+
+def _rotate_yaw(positions: FloatArray, yaw: FloatArray) -> FloatArray:
+    """Rotate (F, J, 3) points about +Y by ``yaw[t]`` radians in frame t."""
+    c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+    x, y, z = positions[..., 0], positions[..., 1], positions[..., 2]
+    return np.stack([c * x + s * z, y, -s * x + c * z], axis=-1)
+
+
+def _fill_missing(positions: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """Interpolate missing joints over time; all-zero frames (tracking loss) count as missing."""
+    pos = positions.copy()
+    lost = np.all(np.abs(pos) < 1e-12, axis=(1, 2))
+    pos[lost] = np.nan
+    if lost.all():
+        raise NormalisationError(
+            f"no usable frame: all {len(lost)} frames are empty (tracking lost throughout)"
+        )
+    missing = ~np.all(np.isfinite(pos), axis=2)
+    if missing.all(axis=0).any():
+        names = [skeleton.JOINTS[j] for j in np.flatnonzero(missing.all(axis=0))]
+        raise NormalisationError(f"joints missing in every frame: {', '.join(names)}")
+    frames = np.arange(pos.shape[0])
+    for j in np.flatnonzero(missing.any(axis=0)):
+        ok = ~missing[:, j]
+        for axis in range(3):
+            pos[~ok, j, axis] = np.interp(frames[~ok], frames[ok], pos[ok, j, axis])
+    return pos, missing
+
+
+def retarget(positions: FloatArray) -> FloatArray:
+    """Keep each bone's direction, give it the canonical length, walking from the root.
+
+    A bone of zero length (a source that has no point between two joints, such as a hand
+    without fingers) continues its parent bone's direction, or takes the rest direction.
+
+    Parameters
+    ----------
+    positions : ndarray of shape (n_frames, 20, 3), Y-up cm
+
+    Returns
+    -------
+    ndarray of shape (n_frames, 20, 3)
+    """
+    out = np.empty_like(positions)
+    directions = np.zeros_like(positions)
+    out[:, skeleton.ROOT] = positions[:, skeleton.ROOT]
+    for j in skeleton.hierarchy_order():
+        p = skeleton.PARENTS[j]
+        if p < 0:
+            continue
+        bone = positions[:, j] - positions[:, p]
+        length = np.linalg.norm(bone, axis=1, keepdims=True)
+        unit = np.divide(bone, length, out=np.zeros_like(bone), where=length > _DEGENERATE)
+        degenerate = length[:, 0] <= _DEGENERATE
+        if degenerate.any():
+            fallback = directions[:, p] if skeleton.PARENTS[p] >= 0 else None
+            if fallback is None or not np.any(fallback[degenerate]):
+                unit[degenerate] = skeleton.REST_DIRECTIONS[j]
+            else:
+                unit[degenerate] = fallback[degenerate]
+        directions[:, j] = unit
+        out[:, j] = out[:, p] + unit * skeleton.BONE_LENGTHS_CM[j]
+    return out
+
+
+def facing_yaw(positions: FloatArray) -> FloatArray:
+    """Facing angle about +Y per frame, from the hip and shoulder lines.
+
+    Parameters
+    ----------
+    positions : ndarray of shape (n_frames, 20, 3), Y up
+
+    Returns
+    -------
+    ndarray of shape (n_frames,)
+        ``atan2(f_x, f_z)`` of the forward direction f (0 when facing +Z).
+    """
+    i = skeleton.INDEX
+    across = np.zeros((positions.shape[0], 3))
+    for left, right in (("HipLeft", "HipRight"), ("ShoulderLeft", "ShoulderRight")):
+        line = positions[:, i[left]] - positions[:, i[right]]
+        line[:, 1] = 0.0
+        norm = np.linalg.norm(line, axis=1, keepdims=True)
+        across += np.divide(line, norm, out=np.zeros_like(line), where=norm > _DEGENERATE)
+    forward = np.cross(across, skeleton.UP)
+    return np.asarray(np.arctan2(forward[:, 0], forward[:, 2]), dtype=np.float64)
+
+
+def normalise(
+    motion: CommonMotion,
+    *,
+    mode: Mode = "clip",
+    units: str | None = None,
+    up_axis: UpAxis | None = None,
+    mirror: bool = False,
+) -> NormalisedMotion:
+    """Bring a mapped motion into the common space.
+
+    Parameters
+    ----------
+    motion : CommonMotion
+        Positions of shape (n_frames, 20, 3) in source units and axes.
+    mode : {"clip", "frame"}
+        Remove translation and facing once per clip (first frame) or in every frame.
+    units : str, optional
+        Source unit; default: what the source declared, else detected from body size.
+    up_axis : UpAxis, optional
+        Source up axis; default: detected.
+    mirror : bool
+        Negate X first, for a left-handed source (not detected: a body's own cues, such as
+        where the feet point, proved unreliable on real takes).
+
+    Raises
+    ------
+    NormalisationError
+        No usable frame, an unknown unit or mode.
+    """
+    if mode not in MODES:
+        raise NormalisationError(f"unknown normalisation mode {mode!r} (use 'frame' or 'clip')")
+    if motion.n_frames == 0:
+        raise NormalisationError("the motion has no frames")
+    filled_pos, missing = _fill_missing(motion.positions)
+    up = up_axis or detect_up_axis(filled_pos)
+    y_up = filled_pos @ up.rotation.T
+    unit = unit_name(units or motion.units or detect_units(y_up))
+    scale = CM_PER_UNIT[unit]
+    y_up = y_up * scale
+    mirrored = mirror
+    if mirrored:
+        y_up = y_up * np.array([-1.0, 1.0, 1.0])
+    body = retarget(y_up)
+    root = body[:, skeleton.ROOT].copy()
+    yaw = facing_yaw(body)
+    if mode == "clip":
+        yaw = np.full_like(yaw, yaw[0])
+    relative = _rotate_yaw(body - root[:, None, :], -yaw)
+    trajectory = np.zeros_like(root)
+    if mode == "clip":
+        trajectory = _rotate_yaw((root - root[0])[:, None, :], -yaw)[:, 0]
+    # world = Ry(yaw_t)·relative_t + root_t in both modes, so the origin is the root itself.
+    origin = root
+    transform = NormalisationTransform(
+        units=unit, scale=scale, up=up, mirrored=mirrored, yaw=yaw, origin=origin
+    )
+    return NormalisedMotion(
+        positions=relative,
+        root_trajectory=trajectory,
+        fps=motion.fps,
+        mode=mode,
+        tracking=motion.tracking,
+        filled=missing,
+        valid=np.asarray(~missing.any(axis=1), dtype=np.bool_),
+        transform=transform,
+    )

@@ -1,0 +1,45 @@
+"""The read → skeleton → normalise chain in one call, for every caller (CLI, indexer, service)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from motion.clip import BvhClip, PointMotion
+from motion.formats import Source, read_motion
+from motion.kinematics import forward_kinematics
+from motion.limits import DEFAULT_LIMITS, ReadLimits
+from motion.mapping import CommonMotion, MappingTable, map_to_common
+from motion.normalise import Mode, NormalisedMotion, normalise
+
+
+def to_points(motion: BvhClip | PointMotion) -> PointMotion:
+    """Joint positions of a reader's output (forward kinematics for a BVH clip)."""
+    return forward_kinematics(motion) if isinstance(motion, BvhClip) else motion
+
+
+def read_common(
+    source: Source | Path,
+    *,
+    name: str | None = None,
+    fmt: str | None = None,
+    table: MappingTable | str | None = None,
+    limits: ReadLimits = DEFAULT_LIMITS,
+) -> CommonMotion:
+    """Read any supported file and map it onto the common skeleton."""
+    motion = read_motion(source, name=name, fmt=fmt, limits=limits)
+    return map_to_common(to_points(motion), table=table)
+
+
+def read_normalised(
+    source: Source | Path,
+    *,
+    mode: Mode = "clip",
+    name: str | None = None,
+    fmt: str | None = None,
+    table: MappingTable | str | None = None,
+    units: str | None = None,
+    limits: ReadLimits = DEFAULT_LIMITS,
+) -> NormalisedMotion:
+    """Read, map and normalise in one step (see :func:`motion.normalise.normalise`)."""
+    common = read_common(source, name=name, fmt=fmt, table=table, limits=limits)
+    return normalise(common, mode=mode, units=units)

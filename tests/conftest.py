@@ -1,0 +1,17 @@
+"""Shared fixtures. The real-data tier finds ../shared/data beside the project root."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+PROJECT_ROOT = Path(__file__).resolve().parents[1]
+SHARED_DATA = PROJECT_ROOT.parent / "shared" / "data"
+
+
+@pytest.fixture(scope="session")
+def shared_data() -> Path:
+    """The real data folder; its absence fails the data tier rather than skipping it."""
+    assert SHARED_DATA.is_dir(), f"the data tier needs {SHARED_DATA} (see ../shared/data/README.md)"
+    return SHARED_DATA

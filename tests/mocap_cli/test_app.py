@@ -1,0 +1,89 @@
+"""The ``mocap`` console script, run for real in a subprocess on generated data."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from motion.formats.bvh import read_bvh
+from motion.formats.kinect_jsonl import read_kinect_jsonl
+
+
+def mocap(*args: str | Path) -> subprocess.CompletedProcess[str]:
+    exe = shutil.which("mocap", path=str(Path(sys.executable).parent))
+    command = [exe] if exe else [sys.executable, "-m", "mocap_cli"]
+    return subprocess.run(
+        [*command, *map(str, args)], capture_output=True, text=True, timeout=120, check=False
+    )
+
+
+@pytest.fixture(scope="module")
+def library(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("library")
+    result = mocap("sample-data", out, "--clips-per-class", "2", "--seed", "3")
+    assert result.returncode == 0, result.stderr
+    return out
+
+
+def test_sample_data_writes_clips_and_labels(library: Path) -> None:
+    rows = (library / "labels.csv").read_text().splitlines()
+    assert rows[0] == "file,label"
+    assert len(rows) == 1 + 8 * 2
+    assert all((library / row.split(",")[0]).is_file() for row in rows[1:])
+
+
+def test_info_reports_format_units_axis_and_a_full_mapping(library: Path) -> None:
+    result = mocap("info", library / "walk_00.bvh", "--json")
+    assert result.returncode == 0, result.stderr
+    info = json.loads(result.stdout)
+    assert info["format"] == "bvh"
+    assert info["units"] == "cm" and info["up_axis"] == "+Y"
+    assert info["mapping"]["table"] == "unreal"
+    assert info["mapping"]["mapped"] == 20 and info["mapping"]["missing"] == []
+    assert info["frames"] > 0 and info["fps"] in (30.0, 60.0)
+
+
+def test_info_on_a_folder_summarises_every_clip(library: Path) -> None:
+    result = mocap("info", library)
+    assert result.returncode == 0, result.stderr
+    assert "16 of 16 files read and mapped" in result.stdout
+
+
+def test_convert_to_kinect_and_back_to_bvh(library: Path, tmp_path: Path) -> None:
+    jsonl = tmp_path / "walk.jsonl"
+    assert mocap("convert", library / "walk_00.bvh", jsonl, "--to", "kinect-jsonl").returncode == 0
+    recording = read_kinect_jsonl(jsonl)
+    source = read_bvh(library / "walk_00.bvh")
+    assert recording.n_frames == source.n_frames
+    bvh = tmp_path / "walk.bvh"
+    result = mocap("convert", jsonl, bvh, "--to", "bvh")
+    assert result.returncode == 0, result.stderr
+    clip = read_bvh(bvh)
+    assert [j.name for j in clip.joints][:3] == ["HipCenter", "Spine", "ShoulderCenter"]
+    assert clip.n_frames == source.n_frames
+
+
+def test_plot_writes_a_png(library: Path, tmp_path: Path) -> None:
+    out = tmp_path / "walk.png"
+    result = mocap("plot", library / "walk_00.bvh", "--out", out)
+    assert result.returncode == 0, result.stderr
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_a_malformed_file_gets_its_name_and_line_and_status_2(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.bvh"
+    bad.write_text(
+        "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 zero 0\n}\nMOTION\nFrames: 1\nFrame Time: 0.1\n0\n"
+    )
+    result = mocap("info", bad)
+    assert result.returncode == 2
+    assert "bad.bvh:4" in result.stdout + result.stderr
+    result = mocap("plot", bad, "--out", tmp_path / "x.png")
+    assert result.returncode == 2
+    assert "bad.bvh:4" in result.stderr
+    assert "Traceback" not in result.stderr
