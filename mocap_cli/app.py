@@ -22,6 +22,9 @@ app = typer.Typer(
     no_args_is_help=True,
     pretty_exceptions_enable=False,
 )
+from mocap_cli.evaluate import eval_app  # noqa: E402
+
+app.add_typer(eval_app, name="eval")
 console = Console()
 err_console = Console(stderr=True)
 

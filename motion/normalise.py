@@ -217,6 +217,12 @@ def facing_yaw(positions: FloatArray) -> FloatArray:
     return np.asarray(np.arctan2(forward[:, 0], forward[:, 2]), dtype=np.float64)
 
 
+def _initial_facing(yaw: FloatArray, fps: float, window_s: float) -> float:
+    count = max(1, min(yaw.size, round(window_s * fps) + 1))
+    head = yaw[:count]
+    return float(np.arctan2(np.sin(head).mean(), np.cos(head).mean()))
+
+
 def normalise(
     motion: CommonMotion,
     *,
@@ -224,6 +230,7 @@ def normalise(
     units: str | None = None,
     up_axis: UpAxis | None = None,
     mirror: bool = False,
+    facing_window_s: float = 0.0,
 ) -> NormalisedMotion:
     """Bring a mapped motion into the common space.
 
@@ -237,6 +244,9 @@ def normalise(
         Source unit; default: what the source declared, else detected from body size.
     up_axis : UpAxis, optional
         Source up axis; default: detected.
+    facing_window_s : float
+        Clip mode: estimate the first frame's facing as the circular mean over this many
+        seconds from the start (0: the first frame alone), steadier on noisy Kinect starts.
     mirror : bool
         Negate X first, for a left-handed source (not detected: a body's own cues, such as
         where the feet point, proved unreliable on real takes).
@@ -263,7 +273,7 @@ def normalise(
     root = body[:, skeleton.ROOT].copy()
     yaw = facing_yaw(body)
     if mode == "clip":
-        yaw = np.full_like(yaw, yaw[0])
+        yaw = np.full_like(yaw, _initial_facing(yaw, motion.fps, facing_window_s))
     relative = _rotate_yaw(body - root[:, None, :], -yaw)
     trajectory = np.zeros_like(root)
     if mode == "clip":

@@ -1,0 +1,1 @@
+"""Offline indexer: sparse coding, temporal pyramid descriptors, index bundles."""

@@ -1,0 +1,207 @@
+"""Ranking a library against a query: the default pipeline and every alternative (``--method``).
+
+Methods (all rank by a distance, lower first):
+
+``embed+band-dtw`` (default)
+    FAISS over the fixed-length embeddings proposes candidates; banded DTW re-ranks them; the
+    rest follow in embedding order.
+``band-dtw``
+    Banded DTW against every clip: the exact ranking the default approximates.
+``stpm``
+    The thesis's Spatial Temporal Pyramid Matching, exact, distance = 1 − normalised kernel.
+``stpm+band-dtw``
+    STPM proposes the candidates, banded DTW re-ranks them.
+``bag-of-codes``
+    Baseline: max-pooled sparse codes without temporal order, 1 − histogram intersection.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import faiss
+import numpy as np
+from numpy.typing import NDArray
+
+from indexer.band_dtw import SequenceStore
+from indexer.encoder import PyramidEncoder
+from indexer.pyramid import Descriptor, DescriptorMatrix
+from indexer.sequences import SequenceEncoder
+from motion.normalise import NormalisedMotion
+
+Method = Literal["embed+band-dtw", "band-dtw", "stpm", "stpm+band-dtw", "bag-of-codes"]
+METHODS: tuple[Method, ...] = (
+    "embed+band-dtw",
+    "band-dtw",
+    "stpm",
+    "stpm+band-dtw",
+    "bag-of-codes",
+)
+DEFAULT_METHOD: Method = "embed+band-dtw"
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+_GATED = 1e6  # added to distances of clips whose durations differ by more than the gate
+
+
+@dataclass
+class ClipCode:
+    """Everything the methods need of one clip."""
+
+    sequence: NDArray[np.float32]
+    embedding: NDArray[np.float32]
+    descriptor: Descriptor | None = None
+    bag: NDArray[np.float64] | None = None
+
+
+@dataclass(frozen=True)
+class RankingParams:
+    """Settings of the re-ranking stage.
+
+    Attributes
+    ----------
+    window_s : float
+        Half-width of the DTW band around the time-scaled diagonal, in seconds.
+    max_duration_ratio : float or None
+        Clips more than this many times longer or shorter than the query rank after all others
+        (still in DTW order among themselves); None disables the gate.
+    candidates : int
+        First-stage candidates re-ranked by DTW.
+    squared : bool
+        Squared Euclidean step costs in the DTW (see :func:`indexer.band_dtw.band_dtw`).
+    """
+
+    window_s: float = 0.27
+    max_duration_ratio: float | None = 3.0
+    candidates: int = 200
+    squared: bool = False
+
+
+@dataclass
+class Ranking:
+    """A ranked result: library rows in order, their distances, and per-stage timings."""
+
+    rows: IntArray
+    distances: FloatArray
+    timings_ms: dict[str, float] = field(default_factory=dict)
+
+
+class RetrievalModel:
+    """The learned parts: a sequence encoder (PCA) and, optionally, a pyramid encoder (STPM)."""
+
+    def __init__(self, sequences: SequenceEncoder, pyramid: PyramidEncoder | None) -> None:
+        self.sequences = sequences
+        self.pyramid = pyramid
+
+    @classmethod
+    def fit(
+        cls,
+        motions: list[NormalisedMotion],
+        *,
+        sequences: SequenceEncoder | None = None,
+        pyramid: PyramidEncoder | None = None,
+    ) -> RetrievalModel:
+        seq = (sequences or SequenceEncoder()).fit(motions)
+        pyr = pyramid.fit(motions) if pyramid is not None else None
+        return cls(seq, pyr)
+
+    def encode(self, motion: NormalisedMotion) -> ClipCode:
+        sequence = self.sequences.sequence(motion)
+        code = ClipCode(sequence=sequence, embedding=self.sequences.embed(sequence))
+        if self.pyramid is not None:
+            code.descriptor = self.pyramid.transform_one(motion)
+            code.bag = self.pyramid.bag_of_codes(motion)
+        return code
+
+
+class Ranker:
+    """Rank clips of an in-memory library against query codes.
+
+    Parameters
+    ----------
+    codes : list of ClipCode
+    target_fps : float
+        Rate of the sequences (to turn ``window_s`` into frames).
+    params : RankingParams
+    """
+
+    def __init__(
+        self,
+        codes: list[ClipCode],
+        *,
+        target_fps: float,
+        params: RankingParams | None = None,
+        n_columns: int | None = None,
+    ) -> None:
+        self.params = params or RankingParams()
+        self.target_fps = target_fps
+        self.store = SequenceStore([c.sequence for c in codes])
+        self.lengths = np.array([c.sequence.shape[0] for c in codes], dtype=np.float64)
+        embeddings = np.stack([c.embedding for c in codes]).astype(np.float32)
+        self.faiss = faiss.IndexFlatL2(embeddings.shape[1])
+        self.faiss.add(embeddings)
+        self.stpm: DescriptorMatrix | None = None
+        self.bags: FloatArray | None = None
+        if codes and codes[0].descriptor is not None and n_columns is not None:
+            self.stpm = DescriptorMatrix([c.descriptor for c in codes if c.descriptor], n_columns)
+            self.bags = np.stack([c.bag for c in codes if c.bag is not None])
+
+    def __len__(self) -> int:
+        return len(self.lengths)
+
+    @property
+    def window(self) -> int:
+        return max(0, round(self.params.window_s * self.target_fps))
+
+    def _gate(self, query_len: int, rows: IntArray) -> FloatArray:
+        ratio = self.params.max_duration_ratio
+        if ratio is None:
+            return np.zeros(rows.size)
+        lengths = self.lengths[rows]
+        r = np.maximum(lengths, query_len) / np.maximum(np.minimum(lengths, query_len), 1.0)
+        return np.where(r > ratio, _GATED, 0.0)
+
+    def _dtw(self, query: ClipCode, rows: IntArray) -> FloatArray:
+        d = self.store.distances(query.sequence, rows, self.window, squared=self.params.squared)
+        return d + self._gate(query.sequence.shape[0], rows)
+
+    def _first_stage(self, query: ClipCode, method: Method) -> FloatArray:
+        """Distances of every row under the first stage of ``method``."""
+        if method in ("stpm", "stpm+band-dtw"):
+            if self.stpm is None or query.descriptor is None:
+                raise ValueError("this library has no STPM descriptors")
+            return 1.0 - self.stpm.normalised_kernel(query.descriptor)
+        if method == "bag-of-codes":
+            if self.bags is None or query.bag is None:
+                raise ValueError("this library has no bag-of-codes vectors")
+            overlap: FloatArray = np.minimum(self.bags, query.bag[None, :]).sum(axis=1)
+            return 1.0 - overlap
+        dist, rows = self.faiss.search(query.embedding[None, :].astype(np.float32), len(self))
+        out: FloatArray = np.empty(len(self))
+        out[rows[0]] = dist[0]
+        return out
+
+    def distances(self, query: ClipCode, method: Method = DEFAULT_METHOD) -> FloatArray:
+        """A distance for every library row, consistent with the method's final order.
+
+        Re-ranked candidates get their DTW distance; the others get a value above every
+        candidate's, in first-stage order.
+        """
+        if method not in METHODS:
+            raise ValueError(f"unknown method {method!r} (known: {', '.join(METHODS)})")
+        n = len(self)
+        if method == "band-dtw":
+            return self._dtw(query, np.arange(n, dtype=np.int64))
+        first = self._first_stage(query, method)
+        if method in ("stpm", "bag-of-codes"):
+            return first
+        k = min(self.params.candidates, n)
+        top = np.argsort(first, kind="stable")[:k].astype(np.int64)
+        dtw = self._dtw(query, top)
+        out = np.empty(n)
+        rest = np.setdiff1d(np.arange(n), top)
+        tail_start = float(dtw.max()) + 1.0 if dtw.size else 0.0
+        rank_rest = np.argsort(np.argsort(first[rest], kind="stable"), kind="stable")
+        out[rest] = tail_start + rank_rest
+        out[top] = dtw
+        return out

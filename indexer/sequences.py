@@ -1,0 +1,159 @@
+"""Compact per-frame sequences for DTW and a fixed-length embedding for the first stage.
+
+Each clip becomes a sequence at a common rate (15 fps by default, so Kinect and 120 fps mocap
+compare alike) of its per-frame features (``FrameFeatures``) projected on a PCA basis learned
+without labels from the library's own frames. The embedding samples that sequence at T
+evenly spaced instants (uniform time scaling) and appends the clip's log duration; Euclidean
+distance between embeddings approximates banded DTW and serves the FAISS first stage.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from indexer.features import FrameFeatures
+from indexer.model_io import load_bundle, save_bundle
+from motion.normalise import NormalisedMotion
+
+FORMAT_VERSION = 1
+FloatArray = NDArray[np.float64]
+
+
+def resample(frames: FloatArray, fps: float, target_fps: float) -> FloatArray:
+    """Linear interpolation of (n, d) frames from ``fps`` to ``target_fps``; keeps ≥ 2 frames."""
+    n = frames.shape[0]
+    if n < 2:
+        return np.ascontiguousarray(frames, dtype=np.float64)
+    duration = (n - 1) / fps
+    count = max(2, round(duration * target_fps) + 1)
+    src = np.linspace(0.0, n - 1, count)
+    lo = np.floor(src).astype(np.int64)
+    hi = np.minimum(lo + 1, n - 1)
+    w = (src - lo)[:, None]
+    out: FloatArray = frames[lo] * (1.0 - w) + frames[hi] * w
+    return out
+
+
+class SequenceEncoder:
+    """Learn a PCA basis of pose frames; produce DTW sequences and first-stage embeddings.
+
+    Parameters
+    ----------
+    n_components : int
+        PCA dimensions kept per frame (8 kept 94% of the variance of Bandai-Namco frames and
+        retrieved as well as all 63).
+    target_fps : float
+        Common frame rate of the sequences.
+    n_keyframes : int
+        Instants T of the embedding.
+    duration_weight : float
+        Weight of log(duration / 1 s) in the embedding.
+    root_velocity, velocity_seconds
+        See :class:`indexer.features.FrameFeatures`.
+
+    Attributes
+    ----------
+    mean_ : ndarray of shape (n_features,)
+    components_ : ndarray of shape (n_components, n_features)
+    explained_variance_ratio_ : ndarray of shape (n_components,)
+    """
+
+    def __init__(
+        self,
+        n_components: int = 8,
+        target_fps: float = 15.0,
+        n_keyframes: int = 16,
+        duration_weight: float = 10.0,
+        root_velocity: bool = True,
+        velocity_seconds: float = 0.1,
+    ) -> None:
+        self.n_components = n_components
+        self.target_fps = target_fps
+        self.n_keyframes = n_keyframes
+        self.duration_weight = duration_weight
+        self.root_velocity = root_velocity
+        self.velocity_seconds = velocity_seconds
+
+    def get_params(self) -> dict[str, Any]:
+        return {
+            k: getattr(self, k)
+            for k in (
+                "n_components",
+                "target_fps",
+                "n_keyframes",
+                "duration_weight",
+                "root_velocity",
+                "velocity_seconds",
+            )
+        }
+
+    @property
+    def features(self) -> FrameFeatures:
+        return FrameFeatures(
+            root_velocity=self.root_velocity, velocity_seconds=self.velocity_seconds
+        )
+
+    @property
+    def embedding_dim(self) -> int:
+        return self.n_keyframes * self.n_components + 1
+
+    def _frames(self, motion: NormalisedMotion) -> FloatArray:
+        return resample(self.features(motion), motion.fps, self.target_fps)
+
+    def fit(self, motions: list[NormalisedMotion]) -> SequenceEncoder:
+        """Learn the PCA basis from the frames of ``motions``."""
+        X = np.concatenate([self._frames(m) for m in motions], axis=0)
+        self.mean_ = X.mean(axis=0)
+        _, s, vt = np.linalg.svd(X - self.mean_, full_matrices=False)
+        k = min(self.n_components, vt.shape[0])
+        self.components_ = vt[:k]
+        self.explained_variance_ratio_ = (s[:k] ** 2) / np.sum(s**2)
+        return self
+
+    def sequence(self, motion: NormalisedMotion) -> NDArray[np.float32]:
+        """The DTW sequence of a clip, shape (n_frames at ``target_fps``, n_components)."""
+        projected = (self._frames(motion) - self.mean_) @ self.components_.T
+        return np.ascontiguousarray(projected, dtype=np.float32)
+
+    def embed(self, sequence: NDArray[np.floating[Any]]) -> NDArray[np.float32]:
+        """The first-stage vector of a sequence, shape (embedding_dim,)."""
+        seq = np.asarray(sequence, dtype=np.float64)
+        keys = resample(seq, 1.0, 1.0) if seq.shape[0] < 2 else seq
+        instants = np.linspace(0.0, keys.shape[0] - 1, self.n_keyframes)
+        lo = np.floor(instants).astype(np.int64)
+        hi = np.minimum(lo + 1, keys.shape[0] - 1)
+        w = (instants - lo)[:, None]
+        sampled = keys[lo] * (1.0 - w) + keys[hi] * w
+        duration = max(seq.shape[0] - 1, 1) / self.target_fps
+        vec = np.concatenate(
+            [sampled.ravel() / np.sqrt(self.n_keyframes), [self.duration_weight * np.log(duration)]]
+        )
+        return vec.astype(np.float32)
+
+    def save(self, path: str | Path) -> Path:
+        """Write the encoder as a versioned ``.npz`` bundle."""
+        return save_bundle(
+            path,
+            fmt="sequence-encoder",
+            version=FORMAT_VERSION,
+            meta={"params": self.get_params()},
+            arrays={
+                "mean": self.mean_,
+                "components": self.components_,
+                "explained": self.explained_variance_ratio_,
+            },
+        )
+
+    @classmethod
+    def load(cls, path: str | Path) -> SequenceEncoder:
+        """Read a bundle written by :meth:`save`; refuses other formats and versions."""
+        meta, arrays = load_bundle(path, fmt="sequence-encoder", version=FORMAT_VERSION)
+        enc = cls(**meta["params"])
+        enc.mean_ = np.asarray(arrays["mean"], dtype=np.float64)
+        enc.components_ = np.asarray(arrays["components"], dtype=np.float64)
+        enc.explained_variance_ratio_ = np.asarray(arrays["explained"], dtype=np.float64)
+        return enc

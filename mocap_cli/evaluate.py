@@ -1,0 +1,161 @@
+"""``mocap eval …``: evaluations that print JSON and write plots beside it."""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import replace
+from pathlib import Path
+from typing import Annotated, Any, cast
+
+import typer
+
+from indexer.pyramid import Normalisation
+from motion.errors import MotionError
+from motion.normalise import Mode
+
+eval_app = typer.Typer(help="Evaluations (JSON on stdout, plots in --out).", no_args_is_help=True)
+
+
+@eval_app.command("retrieval")
+def retrieval(
+    src: Annotated[Path, typer.Argument(help="Library folder (or its labels CSV)")],
+    labels: Annotated[Path | None, typer.Option(help="Labels CSV with a 'file' column")] = None,
+    label_column: Annotated[str, typer.Option(help="Column holding the class")] = "label",
+    method: Annotated[str, typer.Option(help="Ranking method (see docs/retrieval.md)")] = (
+        "embed+band-dtw"
+    ),
+    out: Annotated[Path | None, typer.Option(help="Folder for confusion.png/json, pr.png")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the full JSON")] = False,
+    cross_group: Annotated[
+        str | None, typer.Option(help="Column whose groups query each other only")
+    ] = None,
+    filter_: Annotated[
+        list[str] | None, typer.Option("--filter", help="Keep rows with COLUMN=VALUE")
+    ] = None,
+    q: Annotated[int, typer.Option("--q", help="Dictionary atoms")] = 16,
+    m: Annotated[int, typer.Option("--m", help="Atoms per frame")] = 5,
+    sigma: Annotated[float, typer.Option(help="TSR gap")] = 0.25,
+    sigma_unit: Annotated[str, typer.Option(help="frames or seconds")] = "seconds",
+    levels: Annotated[int, typer.Option(help="Pyramid levels L")] = 3,
+    normalisation: Annotated[str, typer.Option(help="none, level or cube")] = "level",
+    candidates: Annotated[int, typer.Option(help="First-stage candidates re-ranked")] = 200,
+    window: Annotated[float, typer.Option(help="DTW band half-width, seconds")] = 0.27,
+    duration_ratio: Annotated[float, typer.Option(help="Duration gate (0 disables)")] = 3.0,
+    components: Annotated[int, typer.Option(help="PCA dimensions per frame")] = 8,
+    squared: Annotated[bool, typer.Option("--squared/--euclidean", help="DTW step cost")] = False,
+    baselines: Annotated[bool, typer.Option(help="Also run the DTW and bag-of-codes baselines")] = (
+        True
+    ),
+    mode: Annotated[str, typer.Option(help="Normalisation mode: clip or frame")] = "clip",
+    skip_unreadable: Annotated[
+        bool, typer.Option(help="Leave out (and list) clips that cannot be read or normalised")
+    ] = True,
+) -> None:
+    """Leave-one-out retrieval over a labelled library, with baselines, as JSON."""
+    from indexer.engine import METHODS
+    from indexer.library import load_labelled, parse_filters
+    from indexer.retrieval_eval import EvalSettings, run_retrieval_eval
+
+    if method not in METHODS:
+        raise typer.BadParameter(f"unknown method {method!r}; known: {', '.join(METHODS)}")
+    settings = replace(
+        EvalSettings(),
+        method=method,
+        n_atoms=q,
+        n_nonzero=m,
+        sigma=sigma,
+        sigma_unit=sigma_unit,
+        n_levels=levels,
+        normalisation=cast(Normalisation, normalisation),
+        candidates=candidates,
+        window_s=window,
+        n_components=components,
+        squared=squared,
+        max_duration_ratio=duration_ratio or None,
+        baselines=baselines,
+    )
+    try:
+        library = load_labelled(
+            src,
+            labels,
+            label_column=label_column,
+            group_column=cross_group,
+            filters=parse_filters(filter_ or []),
+            mode=cast(Mode, mode),
+            skip_unreadable=skip_unreadable,
+        )
+        result = run_retrieval_eval(
+            library, settings=settings, cross_group=cross_group is not None, out_dir=out
+        )
+        result["skipped"] = [{"file": str(p), "reason": why} for p, why in library.skipped]
+    except MotionError as exc:
+        typer.echo(f"error ({exc.kind}): {exc}", err=True)
+        raise typer.Exit(code=2) from exc
+    if out is not None:
+        (out / "retrieval.json").write_text(json.dumps(result, indent=2))
+    printed: dict[str, Any] = (
+        result
+        if as_json
+        else {
+            k: result[k]
+            for k in (
+                "n_clips",
+                "n_classes",
+                "method",
+                "map",
+                "precision_at_10",
+                "tp_top20",
+                "query_ms_p50",
+            )
+            if k in result
+        }
+        | ({"baselines": result["baselines"]} if "baselines" in result else {})
+    )
+    sys.stdout.write(json.dumps(printed, indent=2) + "\n")
+
+
+def _markdown(rows: list[dict[str, Any]]) -> str:
+    keys = [k for k in rows[0] if k != "family"]
+    lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
+    for row in rows:
+        cells = [f"{v:.3f}" if isinstance(v, float) else str(v) for v in (row[k] for k in keys)]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+@eval_app.command("sweep")
+def sweep(
+    src: Annotated[Path, typer.Argument(help="Library folder (or its labels CSV)")],
+    out: Annotated[Path, typer.Option(help="Folder for sweep.json and sweep.md")],
+    labels: Annotated[Path | None, typer.Option(help="Labels CSV with a 'file' column")] = None,
+    label_column: Annotated[str, typer.Option(help="Column holding the class")] = "label",
+    filter_: Annotated[
+        list[str] | None, typer.Option("--filter", help="Keep rows with COLUMN=VALUE")
+    ] = None,
+    quick: Annotated[bool, typer.Option(help="A small STPM grid")] = False,
+) -> None:
+    """The parameter sweep of STPM (thesis settings included) and of the default pipeline."""
+    from indexer.library import load_labelled, parse_filters
+    from indexer.sweep import sweep_pipeline, sweep_stpm
+
+    try:
+        library = load_labelled(
+            src, labels, label_column=label_column, filters=parse_filters(filter_ or [])
+        )
+    except MotionError as exc:
+        typer.echo(f"error ({exc.kind}): {exc}", err=True)
+        raise typer.Exit(code=2) from exc
+    out.mkdir(parents=True, exist_ok=True)
+    rows: list[dict[str, Any]] = []
+    for family in (sweep_pipeline(library), sweep_stpm(library, quick=quick)):
+        for row in family:
+            rows.append(row)
+            sys.stdout.write(json.dumps(row) + "\n")
+            sys.stdout.flush()
+            (out / "sweep.json").write_text(json.dumps(rows, indent=2))
+    pipeline = [r for r in rows if r["family"] == "pipeline"]
+    stpm = [r for r in rows if r["family"] == "stpm"]
+    (out / "sweep.md").write_text(
+        "## Default pipeline\n\n" + _markdown(pipeline) + "\n## STPM\n\n" + _markdown(stpm)
+    )

@@ -1,0 +1,81 @@
+"""Every ranking method on a generated library; the default agrees with its exact reference."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from indexer.encoder import PyramidEncoder
+from indexer.engine import METHODS, Ranker, RankingParams, RetrievalModel
+from motion.pipeline import read_normalised
+from motion.sample_data import generate_library
+
+
+@pytest.fixture(scope="module")
+def library(tmp_path_factory: pytest.TempPathFactory) -> tuple[list, list[str], RetrievalModel]:
+    out = Path(tmp_path_factory.mktemp("lib"))
+    clips = generate_library(out, clips_per_class=4, seed=2)
+    motions = [read_normalised(c.path, mode="clip") for c in clips]
+    model = RetrievalModel.fit(
+        motions, pyramid=PyramidEncoder(n_atoms=16, n_nonzero=5, n_iter=3, max_frames=3000)
+    )
+    return [model.encode(m) for m in motions], [c.label for c in clips], model
+
+
+def _top1_accuracy(ranker: Ranker, codes: list, labels: list[str], method: str) -> float:
+    hits = 0
+    for i, code in enumerate(codes):
+        d = ranker.distances(code, method)  # type: ignore[arg-type]
+        d[i] = np.inf
+        hits += labels[int(np.argmin(d))] == labels[i]
+    return hits / len(codes)
+
+
+def test_every_method_ranks_and_the_default_finds_the_class(library: tuple) -> None:
+    codes, labels, model = library
+    ranker = Ranker(codes, target_fps=15.0, n_columns=model.pyramid.n_columns)
+    for method in METHODS:
+        d = ranker.distances(codes[0], method)
+        assert d.shape == (len(codes),) and np.all(np.isfinite(d))
+    assert _top1_accuracy(ranker, codes, labels, "embed+band-dtw") >= 0.9
+
+
+def test_with_enough_candidates_the_default_equals_exact_banded_dtw(library: tuple) -> None:
+    codes, _, _ = library
+    ranker = Ranker(codes, target_fps=15.0, params=RankingParams(candidates=10_000))
+    for code in codes[:5]:
+        np.testing.assert_allclose(ranker.distances(code), ranker.distances(code, "band-dtw"))
+
+
+def test_candidates_come_first_in_dtw_order_then_the_rest(library: tuple) -> None:
+    codes, _, _ = library
+    ranker = Ranker(codes, target_fps=15.0, params=RankingParams(candidates=5))
+    d = ranker.distances(codes[3])
+    order = np.argsort(d)
+    exact = ranker.distances(codes[3], "band-dtw")
+    top = order[:5]
+    assert np.all(np.diff(exact[top]) >= 0)
+    assert d[order[5]] > d[top].max()
+
+
+def test_the_duration_gate_sends_very_different_lengths_last(library: tuple) -> None:
+    codes, _, _ = library
+    lengths = np.array([c.sequence.shape[0] for c in codes])
+    ranker = Ranker(codes, target_fps=15.0, params=RankingParams(max_duration_ratio=1.2))
+    q = int(np.argmin(lengths))
+    d = ranker.distances(codes[q], "band-dtw")
+    far = np.maximum(lengths, lengths[q]) / np.minimum(lengths, lengths[q]) > 1.2
+    if far.any() and (~far).any():
+        assert d[far].min() > d[~far].max()
+
+
+def test_unknown_method_and_missing_stpm_are_errors(library: tuple) -> None:
+    codes, _, _ = library
+    plain = [type(c)(sequence=c.sequence, embedding=c.embedding) for c in codes]
+    ranker = Ranker(plain, target_fps=15.0)
+    with pytest.raises(ValueError, match="unknown method"):
+        ranker.distances(plain[0], "nearest")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="no STPM"):
+        ranker.distances(plain[0], "stpm")

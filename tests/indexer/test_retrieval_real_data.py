@@ -1,0 +1,64 @@
+"""The retrieval targets of issue 3, measured by ``mocap eval retrieval`` on the real data."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+pytestmark = [pytest.mark.data, pytest.mark.slow]
+
+
+def _eval(*args: str | Path, out: Path) -> dict[str, Any]:
+    command = [
+        sys.executable,
+        "-m",
+        "mocap_cli",
+        "eval",
+        "retrieval",
+        *map(str, args),
+        "--out",
+        str(out),
+        "--json",
+    ]
+    result = subprocess.run(command, capture_output=True, text=True, timeout=1800, check=False)
+    assert result.returncode == 0, result.stderr[-2000:]
+    data: dict[str, Any] = json.loads(result.stdout)
+    for name in ("confusion.png", "confusion.json", "pr.png", "retrieval.json"):
+        assert (out / name).is_file(), name
+    return data
+
+
+def test_bandai_dataset2_beats_dtw_and_the_outside_prototype(
+    shared_data: Path, tmp_path: Path
+) -> None:
+    r = _eval(
+        shared_data / "bandai-namco",
+        "--label-column",
+        "content",
+        "--filter",
+        "dataset=dataset-2",
+        out=tmp_path,
+    )
+    assert r["n_clips"] == 224 and r["n_classes"] == 10
+    assert r["map"] >= r["baselines"]["dtw"]["map"]
+    assert r["map"] >= 0.79
+
+
+def test_bandai_dataset2_cross_session_group(shared_data: Path, tmp_path: Path) -> None:
+    r = _eval(
+        shared_data / "bandai-namco",
+        "--label-column",
+        "content",
+        "--filter",
+        "dataset=dataset-2",
+        "--cross-group",
+        "session_group",
+        out=tmp_path,
+    )
+    assert r["protocol"] == "cross-group"
+    assert r["map"] >= r["baselines"]["dtw"]["map"]

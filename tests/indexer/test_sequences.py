@@ -1,0 +1,56 @@
+"""Sequences at a common rate, PCA projection and the first-stage embedding."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from indexer.sequences import SequenceEncoder, resample
+from motion.pipeline import read_normalised
+from motion.sample_data import generate_library
+
+
+def test_resample_keeps_duration_and_end_points() -> None:
+    x = np.arange(31, dtype=float)[:, None]  # 1 s at 30 fps
+    y = resample(x, 30.0, 15.0)
+    assert y.shape == (16, 1)
+    assert y[0, 0] == 0.0 and y[-1, 0] == 30.0
+    np.testing.assert_allclose(np.diff(y[:, 0]), 2.0)
+    assert resample(x[:1], 30.0, 15.0).shape == (1, 1)
+
+
+@pytest.fixture(scope="module")
+def motions(tmp_path_factory: pytest.TempPathFactory) -> list:
+    out = tmp_path_factory.mktemp("lib")
+    clips = generate_library(Path(out), clips_per_class=2, seed=1)
+    return [read_normalised(c.path, mode="clip") for c in clips]
+
+
+def test_sequences_are_at_the_target_rate_and_embeddings_fixed_length(motions: list) -> None:
+    enc = SequenceEncoder(n_components=8, n_keyframes=16).fit(motions)
+    assert enc.components_.shape == (8, 63)
+    assert 0.5 < enc.explained_variance_ratio_.sum() <= 1.0
+    for m in motions:
+        seq = enc.sequence(m)
+        duration = (m.n_frames - 1) / m.fps
+        assert seq.shape[0] == round(duration * 15.0) + 1
+        assert enc.embed(seq).shape == (enc.embedding_dim,)
+
+
+def test_the_embedding_encodes_duration(motions: list) -> None:
+    enc = SequenceEncoder(duration_weight=10.0).fit(motions)
+    seq = enc.sequence(motions[0])
+    twice = resample(seq.astype(np.float64), 15.0, 7.5)  # same poses, twice as fast
+    assert enc.embed(seq)[-1] - enc.embed(twice.astype(np.float32))[-1] == pytest.approx(
+        10.0 * np.log(2), abs=0.2
+    )
+
+
+def test_save_load_round_trip(motions: list, tmp_path: Path) -> None:
+    enc = SequenceEncoder().fit(motions)
+    back = SequenceEncoder.load(enc.save(tmp_path / "seq.npz"))
+    np.testing.assert_array_equal(back.sequence(motions[0]), enc.sequence(motions[0]))
+    with pytest.raises(ValueError):
+        SequenceEncoder.load(tmp_path / "missing.npz")
