@@ -4,6 +4,7 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 SAMPLE := var/sample
+INDEX := var/index
 
 .PHONY: setup demo test test-data lint clean
 
@@ -19,6 +20,8 @@ demo: setup
 	$(BIN)/mocap sample-data $(SAMPLE) --clips-per-class 6 --seed 0
 	$(BIN)/mocap info $(SAMPLE)
 	$(BIN)/mocap plot $(SAMPLE)/walk_00.bvh --out $(SAMPLE)/walk_00.png
+	$(BIN)/mocap index build $(SAMPLE) --index $(INDEX) --labels $(SAMPLE)/labels.csv
+	$(BIN)/mocap search $(SAMPLE)/wave_03.bvh --index $(INDEX) -k 10
 
 test: setup lint
 	$(BIN)/python -m pytest -m "not data" -q

@@ -47,7 +47,8 @@ Guarantees
   ``create`` over an existing bundle continues from it.
 * Committed files are never modified, which is what makes hard-linking unchanged array data
   into the next version safe. Not covered: network filesystems whose ``flock`` or rename
-  semantics differ, and writing into ``model/`` of a committed bundle by hand.
+  semantics differ, a ``DIR`` that is itself a symbolic link (the link would be replaced by
+  the directory), and writing into a committed bundle by hand.
 """
 
 from __future__ import annotations

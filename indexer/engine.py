@@ -18,7 +18,7 @@ Methods (all rank by a distance, lower first):
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import faiss
 import numpy as np
@@ -42,6 +42,16 @@ DEFAULT_METHOD: Method = "embed+band-dtw"
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 _GATED = 1e6  # added to distances of clips whose durations differ by more than the gate
+
+
+def gate_penalty(query_len: int, lengths: NDArray[Any], ratio: float | None) -> FloatArray:
+    """``_GATED`` for candidates whose length differs from the query's by more than ``ratio``."""
+    if ratio is None:
+        return np.zeros(len(lengths))
+    lengths = np.asarray(lengths, dtype=np.float64)
+    r = np.maximum(lengths, query_len) / np.maximum(np.minimum(lengths, query_len), 1.0)
+    out: FloatArray = np.where(r > ratio, _GATED, 0.0)
+    return out
 
 
 @dataclass
@@ -153,17 +163,11 @@ class Ranker:
     def window(self) -> int:
         return max(0, round(self.params.window_s * self.target_fps))
 
-    def _gate(self, query_len: int, rows: IntArray) -> FloatArray:
-        ratio = self.params.max_duration_ratio
-        if ratio is None:
-            return np.zeros(rows.size)
-        lengths = self.lengths[rows]
-        r = np.maximum(lengths, query_len) / np.maximum(np.minimum(lengths, query_len), 1.0)
-        return np.where(r > ratio, _GATED, 0.0)
-
     def _dtw(self, query: ClipCode, rows: IntArray) -> FloatArray:
         d = self.store.distances(query.sequence, rows, self.window, squared=self.params.squared)
-        return d + self._gate(query.sequence.shape[0], rows)
+        return d + gate_penalty(
+            query.sequence.shape[0], self.lengths[rows], self.params.max_duration_ratio
+        )
 
     def _first_stage(self, query: ClipCode, method: Method) -> FloatArray:
         """Distances of every row under the first stage of ``method``."""

@@ -87,3 +87,64 @@ def test_a_malformed_file_gets_its_name_and_line_and_status_2(tmp_path: Path) ->
     assert result.returncode == 2
     assert "bad.bvh:4" in result.stderr
     assert "Traceback" not in result.stderr
+
+
+def test_index_build_search_info_and_remove(library: Path, tmp_path: Path) -> None:
+    index = tmp_path / "index"
+    result = mocap("index", "build", library, "--index", index, "--labels", library / "labels.csv")
+    assert result.returncode == 0, result.stderr
+    assert json.loads(result.stdout)["added"] == 16
+    result = mocap("search", library / "wave_01.bvh", "--index", index, "-k", "3", "--json")
+    assert result.returncode == 0, result.stderr
+    found = json.loads(result.stdout)
+    assert set(found) >= {"query", "method", "k", "results", "timings_ms"}
+    assert found["results"][0]["label"] == "wave"
+    assert set(found["results"][0]) == {"id", "score", "label", "source_path", "duration_s", "tags"}
+    info = json.loads(mocap("index", "info", "--index", index).stdout)
+    assert info["clips"] == 16 and info["labels"]["wave"] == 2
+    assert info["manifest"]["method"]["default"] == "embed+band-dtw"
+    removed = mocap("index", "remove", str(found["results"][0]["id"]), "--index", index)
+    assert removed.returncode == 0, removed.stderr
+    assert json.loads(mocap("index", "info", "--index", index).stdout)["clips"] == 15
+
+
+def test_search_errors_are_typed(library: Path, tmp_path: Path) -> None:
+    result = mocap("search", library / "wave_01.bvh", "--index", tmp_path / "missing")
+    assert result.returncode == 2 and "error (" in result.stderr
+    bad = tmp_path / "bad.bvh"
+    bad.write_text("HIERARCHY\nROOT Hips\n{\n")
+    index = tmp_path / "index"
+    assert mocap("index", "build", library, "--index", index).returncode == 0
+    result = mocap("search", bad, "--index", index)
+    assert result.returncode == 2 and "bad.bvh" in result.stderr
+    assert "Traceback" not in result.stderr
+
+
+def test_eval_retrieval_prints_json_and_writes_plots(library: Path, tmp_path: Path) -> None:
+    out = tmp_path / "eval"
+    result = mocap("eval", "retrieval", library, "--out", out, "--json")
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    for key in (
+        "n_clips",
+        "n_classes",
+        "method",
+        "map",
+        "precision_at_10",
+        "tp_top20",
+        "query_ms_p50",
+    ):
+        assert key in report
+    assert set(report["baselines"]) == {"dtw", "bag_of_codes"}
+    for name in ("confusion.png", "confusion.json", "pr.png"):
+        assert (out / name).stat().st_size > 0
+
+
+def test_bench_encode_prints_the_ratio(tmp_path: Path) -> None:
+    result = mocap(
+        "bench", "encode", "--frames", "2000", "--q", "128", "--m", "5", "--repeats", "1"
+    )
+    assert result.returncode == 0, result.stderr
+    bench = json.loads(result.stdout)
+    for key in ("frames_per_s", "sklearn_frames_per_s", "ratio", "support_agreement"):
+        assert key in bench

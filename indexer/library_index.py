@@ -1,0 +1,413 @@
+"""The searchable library: build an index bundle from motion files, add and remove clips, search.
+
+A bundle (``indexer.bundle``) holds per clip: the first-stage embedding (FAISS), the banded-DTW
+sequence, the STPM descriptor and the bag of codes (extras); the learned models live in its
+``model/`` folder. Adding clips reuses the models, so the dictionary is never relearned.
+"""
+
+from __future__ import annotations
+
+import csv
+import time
+from collections.abc import Iterable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from indexer.band_dtw import SequenceStore
+from indexer.bundle import BundleWriter, DuplicateClipError, IndexBundle, hash_file
+from indexer.catalog import ClipFilter, ClipRecord
+from indexer.encoder import PyramidEncoder
+from indexer.engine import (
+    DEFAULT_METHOD,
+    METHODS,
+    ClipCode,
+    Method,
+    RankingParams,
+    RetrievalModel,
+    gate_penalty,
+)
+from indexer.progress import progress_bar
+from indexer.pyramid import Descriptor, DescriptorMatrix, TooShortError
+from indexer.sequences import SequenceEncoder
+from motion.errors import MotionError
+from motion.normalise import NormalisedMotion, normalise
+from motion.pipeline import read_common
+
+MOTION_SUFFIXES = {".bvh", ".trc", ".jsonl", ".ndjson", ".txt"}
+_SEQUENCES_FILE = "sequences.npz"
+_PYRAMID_FILE = "pyramid.npz"
+
+
+class QueryTooShortError(MotionError):
+    """A query with too few frames for a descriptor."""
+
+    kind = "QueryTooShort"
+
+
+@dataclass(frozen=True)
+class Loaded:
+    """One clip read and normalised, with what the catalog records of it."""
+
+    path: Path
+    motion: NormalisedMotion
+    skeleton: str
+    content_hash: str
+    frames: int
+    fps: float
+
+
+@dataclass
+class BuildReport:
+    added: list[int] = field(default_factory=list)
+    duplicates: list[tuple[str, int]] = field(default_factory=list)
+    skipped: list[tuple[str, str]] = field(default_factory=list)
+    seconds: float = 0.0
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "added": len(self.added),
+            "duplicates": [{"file": f, "existing_id": i} for f, i in self.duplicates],
+            "skipped": [{"file": f, "reason": r} for f, r in self.skipped],
+            "seconds": round(self.seconds, 2),
+        }
+
+
+@dataclass(frozen=True)
+class Hit:
+    """One search result."""
+
+    id: int
+    score: float
+    label: str | None
+    source_path: str
+    duration_s: float
+    tags: tuple[str, ...]
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "id": self.id,
+            "score": self.score,
+            "label": self.label,
+            "source_path": self.source_path,
+            "duration_s": self.duration_s,
+            "tags": list(self.tags),
+        }
+
+
+def motion_files(sources: Iterable[Path]) -> list[Path]:
+    """Motion files named directly or found under folders, sorted, without duplicates."""
+    out: list[Path] = []
+    for src in sources:
+        if src.is_dir():
+            out.extend(sorted(p for p in src.rglob("*") if p.suffix.lower() in MOTION_SUFFIXES))
+        else:
+            out.append(src)
+    return list(dict.fromkeys(out))
+
+
+def read_labels(csv_path: Path, label_column: str) -> dict[Path, str]:
+    """``file → label`` from a CSV whose ``file`` column is relative to the CSV's folder."""
+    with csv_path.open(newline="", encoding="utf-8") as fh:
+        reader = csv.DictReader(fh)
+        if reader.fieldnames is None or "file" not in reader.fieldnames:
+            raise MotionError(f"{csv_path}: no 'file' column")
+        if label_column not in reader.fieldnames:
+            raise MotionError(f"{csv_path}: no column {label_column!r}")
+        return {(csv_path.parent / row["file"]).resolve(): row[label_column] for row in reader}
+
+
+def load_clip(path: Path) -> Loaded:
+    """Read, map and normalise (clip mode) one file; domain errors propagate."""
+    common = read_common(path)
+    motion = normalise(common, mode="clip")
+    return Loaded(
+        path=path,
+        motion=motion,
+        skeleton=common.report.table,
+        content_hash=hash_file(path),
+        frames=common.n_frames,
+        fps=common.fps,
+    )
+
+
+def _load_all(paths: Sequence[Path], report: BuildReport, progress: bool) -> list[Loaded]:
+    loaded = []
+    for path in progress_bar(paths, "reading", enabled=progress):
+        try:
+            loaded.append(load_clip(path))
+        except MotionError as exc:
+            report.skipped.append((str(path), str(exc)))
+    return loaded
+
+
+def _add(
+    writer: BundleWriter,
+    model: RetrievalModel,
+    clips: Sequence[Loaded],
+    labels: dict[Path, str],
+    tags: Sequence[str],
+    report: BuildReport,
+    progress: bool,
+) -> None:
+    for clip in progress_bar(clips, "encoding", enabled=progress):
+        try:
+            code = model.encode(clip.motion)
+        except TooShortError as exc:
+            report.skipped.append((str(clip.path), str(exc)))
+            continue
+        extras: dict[str, Sequence[Any]] = {}
+        if code.descriptor is not None and code.bag is not None:
+            extras = {
+                "stpm": (code.descriptor.keys, code.descriptor.values),
+                "bag": (code.bag.astype(np.float32),),
+            }
+        try:
+            new_id = writer.add(
+                source_path=str(clip.path),
+                content_hash=clip.content_hash,
+                skeleton=clip.skeleton,
+                fps=clip.fps,
+                frames=clip.frames,
+                vector=code.embedding,
+                label=labels.get(clip.path.resolve()),
+                tags=list(tags),
+                sequence=code.sequence,
+                extras=extras,
+            )
+        except DuplicateClipError as exc:
+            report.duplicates.append((str(clip.path), exc.existing_id))
+            continue
+        report.added.append(new_id)
+
+
+def method_manifest(model: RetrievalModel, params: RankingParams) -> dict[str, Any]:
+    pyramid = model.pyramid.get_params() if model.pyramid is not None else None
+    return {
+        "default": DEFAULT_METHOD,
+        "methods": list(METHODS),
+        "ranking": asdict(params),
+        "sequence_encoder": model.sequences.get_params(),
+        "pyramid_encoder": pyramid,
+    }
+
+
+def build_index(
+    sources: Sequence[Path],
+    index_dir: Path,
+    *,
+    labels: dict[Path, str] | None = None,
+    tags: Sequence[str] = (),
+    sequences: SequenceEncoder | None = None,
+    pyramid: PyramidEncoder | None = None,
+    params: RankingParams | None = None,
+    progress: bool = True,
+) -> BuildReport:
+    """Learn the models over the clips of ``sources`` and write a new bundle at ``index_dir``."""
+    start = time.perf_counter()
+    report = BuildReport()
+    clips = _load_all(motion_files(sources), report, progress)
+    if not clips:
+        raise MotionError("no readable motion file among the sources")
+    model = RetrievalModel.fit(
+        [c.motion for c in clips],
+        sequences=sequences or SequenceEncoder(),
+        pyramid=pyramid or PyramidEncoder(progress=progress),
+    )
+    params = params or RankingParams()
+    with IndexBundle.create(
+        index_dir,
+        method=method_manifest(model, params),
+        metric="l2",
+        dim=model.sequences.embedding_dim,
+    ) as writer:
+        model.sequences.save(writer.model_dir / _SEQUENCES_FILE)
+        if model.pyramid is not None:
+            model.pyramid.save(writer.model_dir / _PYRAMID_FILE)
+        _add(writer, model, clips, labels or {}, tags, report, progress)
+    report.seconds = time.perf_counter() - start
+    return report
+
+
+def _load_model(bundle: IndexBundle) -> RetrievalModel:
+    seq = SequenceEncoder.load(bundle.model_path(_SEQUENCES_FILE))
+    pyr = (
+        PyramidEncoder.load(bundle.model_path(_PYRAMID_FILE))
+        if _PYRAMID_FILE in bundle.model_files
+        else None
+    )
+    return RetrievalModel(seq, pyr)
+
+
+def add_to_index(
+    paths: Sequence[Path],
+    index_dir: Path,
+    *,
+    labels: dict[Path, str] | None = None,
+    tags: Sequence[str] = (),
+    progress: bool = True,
+) -> BuildReport:
+    """Add clips with the bundle's own models (no relearning)."""
+    start = time.perf_counter()
+    report = BuildReport()
+    with IndexBundle.open(index_dir) as bundle:
+        model = _load_model(bundle)
+    clips = _load_all(motion_files(paths), report, progress)
+    with IndexBundle.update(index_dir) as writer:
+        _add(writer, model, clips, labels or {}, tags, report, progress)
+    report.seconds = time.perf_counter() - start
+    return report
+
+
+def remove_from_index(ids: Sequence[int], index_dir: Path) -> int:
+    """Remove clips by id; returns how many were removed."""
+    with IndexBundle.update(index_dir) as writer:
+        writer.remove(list(ids))
+    return len(ids)
+
+
+class LibraryIndex:
+    """A bundle opened for searching, with its models loaded once.
+
+    Parameters
+    ----------
+    index_dir : Path
+    """
+
+    def __init__(self, index_dir: Path) -> None:
+        self.bundle = IndexBundle.open(index_dir)
+        self.model = _load_model(self.bundle)
+        ranking = dict(self.bundle.method.get("ranking", {}))
+        self.params = RankingParams(**ranking)
+        self._stpm: DescriptorMatrix | None = None
+        self._bags: NDArray[np.float64] | None = None
+
+    def close(self) -> None:
+        self.bundle.close()
+
+    def __enter__(self) -> LibraryIndex:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __len__(self) -> int:
+        return len(self.bundle)
+
+    def encode(self, motion: NormalisedMotion) -> ClipCode:
+        try:
+            return self.model.encode(motion)
+        except TooShortError as exc:
+            raise QueryTooShortError(str(exc)) from exc
+
+    def _window(self) -> int:
+        return max(0, round(self.params.window_s * self.model.sequences.target_fps))
+
+    def _dtw(self, code: ClipCode, ids: NDArray[np.int64]) -> NDArray[np.float64]:
+        store = SequenceStore([self.bundle.sequence(int(i)) for i in ids])
+        lengths = np.array([store.offsets[k + 1] - store.offsets[k] for k in range(len(ids))])
+        dist = store.distances(code.sequence, None, self._window(), squared=self.params.squared)
+        return dist + gate_penalty(
+            code.sequence.shape[0], lengths // store.dims, self.params.max_duration_ratio
+        )
+
+    def _bag_matrix(self) -> NDArray[np.float64]:
+        if self._bags is None:
+            if "bag" not in self.bundle.extra_names:
+                raise MotionError("this index has no bag-of-codes vectors")
+            self._bags = np.stack(
+                [
+                    np.asarray(self.bundle.extra("bag", int(i))[0], dtype=np.float64)
+                    for i in self.bundle.ids
+                ]
+            )
+        return self._bags
+
+    def _stpm_matrix(self) -> DescriptorMatrix:
+        if self._stpm is None:
+            if self.model.pyramid is None or "stpm" not in self.bundle.extra_names:
+                raise MotionError("this index has no STPM descriptors")
+            descs = []
+            for clip_id in self.bundle.ids:
+                keys, values = self.bundle.extra("stpm", int(clip_id))
+                descs.append(
+                    Descriptor(keys=np.asarray(keys), values=np.asarray(values), n_slices=0)
+                )
+            self._stpm = DescriptorMatrix(descs, self.model.pyramid.n_columns)
+        return self._stpm
+
+    def search(
+        self,
+        motion: NormalisedMotion,
+        *,
+        k: int = 20,
+        method: Method = DEFAULT_METHOD,
+        filters: ClipFilter | None = None,
+        exclude: Iterable[int] = (),
+    ) -> tuple[list[Hit], dict[str, float]]:
+        """The ``k`` best clips for a query motion, and the time spent per stage (ms)."""
+        if method not in METHODS:
+            raise MotionError(f"unknown method {method!r} (known: {', '.join(METHODS)})")
+        t0 = time.perf_counter()
+        code = self.encode(motion)
+        t1 = time.perf_counter()
+        allowed = self.bundle.ids_matching(filters) if filters is not None else self.bundle.ids
+        allowed = np.setdiff1d(allowed, np.fromiter(exclude, dtype=np.int64))
+        if allowed.size == 0:
+            return [], {"encode_ms": (t1 - t0) * 1e3}
+        if method == "bag-of-codes":
+            if code.bag is None:
+                raise MotionError("the index has no pyramid encoder")
+            bags = self._bag_matrix()[np.searchsorted(self.bundle.ids, allowed)]
+            first = 1.0 - np.minimum(bags, code.bag[None, :]).sum(axis=1)
+            order = np.argsort(first, kind="stable")
+            cand_ids, cand_first = allowed[order], first[order]
+        elif method in ("stpm", "stpm+band-dtw"):
+            matrix = self._stpm_matrix()
+            if code.descriptor is None:
+                raise MotionError("the index has no pyramid encoder")
+            rows = np.searchsorted(self.bundle.ids, allowed)
+            first = 1.0 - matrix.normalised_kernel(code.descriptor)[rows]
+            order = np.argsort(first, kind="stable")
+            cand_ids, cand_first = allowed[order], first[order]
+        else:
+            n_cand = max(k, self.params.candidates)
+            if method == "band-dtw":
+                n_cand = allowed.size
+            ids, dist = self.bundle.vector_search(
+                code.embedding, min(n_cand, allowed.size), allowed_ids=allowed
+            )
+            keep = ids >= 0
+            cand_ids, cand_first = ids[keep].astype(np.int64), dist[keep].astype(np.float64)
+        t2 = time.perf_counter()
+        if method in ("stpm", "bag-of-codes"):
+            final_ids, scores = cand_ids[:k], cand_first[:k]
+        else:
+            top = cand_ids[: max(k, self.params.candidates)] if method != "band-dtw" else cand_ids
+            reranked = self._dtw(code, top)
+            order = np.argsort(reranked, kind="stable")[:k]
+            final_ids, scores = top[order], reranked[order]
+        t3 = time.perf_counter()
+        records = {r.id: r for r in self.bundle.records(final_ids.tolist())}
+        hits = [_hit(records[int(i)], float(s)) for i, s in zip(final_ids, scores, strict=True)]
+        timings = {
+            "encode_ms": (t1 - t0) * 1e3,
+            "first_stage_ms": (t2 - t1) * 1e3,
+            "rerank_ms": (t3 - t2) * 1e3,
+            "total_ms": (time.perf_counter() - t0) * 1e3,
+        }
+        return hits, timings
+
+
+def _hit(record: ClipRecord, score: float) -> Hit:
+    return Hit(
+        id=record.id,
+        score=score,
+        label=record.label,
+        source_path=record.source_path,
+        duration_s=record.duration_s,
+        tags=tuple(record.tags),
+    )

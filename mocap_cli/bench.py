@@ -1,0 +1,33 @@
+"""``mocap bench …``: benchmarks that print JSON, with their baseline measured in the same run."""
+
+from __future__ import annotations
+
+import json
+import sys
+from typing import Annotated, Any
+
+import typer
+
+bench_app = typer.Typer(help="Benchmarks (JSON on stdout).", no_args_is_help=True)
+
+
+@bench_app.command("encode")
+def encode(
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON (the only output)")] = True,
+    frames: Annotated[int, typer.Option(help="Frames coded per run")] = 20_000,
+    q: Annotated[int | None, typer.Option("--q", help="Atoms (default: both settings)")] = None,
+    m: Annotated[int | None, typer.Option("--m", help="Atoms per frame")] = None,
+    repeats: Annotated[int, typer.Option(help="Timed runs; medians are reported")] = 3,
+) -> None:
+    """Batch-OMP against scikit-learn's orthogonal_mp_gram: frames/s, ratio, support agreement.
+
+    Without --q/--m both the thesis's setting (q 700, m 35) and the tuned one (q 128, m 5) run.
+    """
+    from indexer.bench import bench_encode, bench_encode_suite
+
+    result: Any
+    if q is None and m is None:
+        result = bench_encode_suite(n_frames=frames, repeats=repeats)
+    else:
+        result = bench_encode(n_frames=frames, n_atoms=q or 700, n_nonzero=m or 35, repeats=repeats)
+    sys.stdout.write(json.dumps(result, indent=2 if as_json else None) + "\n")

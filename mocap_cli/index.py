@@ -1,0 +1,159 @@
+"""``mocap index …`` and ``mocap search``: build, change, inspect and query an index bundle."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from motion.errors import MotionError
+
+index_app = typer.Typer(help="Build and maintain an index bundle.", no_args_is_help=True)
+console = Console(stderr=True)
+
+IndexOption = Annotated[Path, typer.Option("--index", help="The index bundle directory")]
+
+
+def _fail(exc: MotionError) -> typer.Exit:
+    typer.echo(f"error ({exc.kind}): {exc}", err=True)
+    return typer.Exit(code=2)
+
+
+def _labels(labels: Path | None, label_column: str) -> dict[Path, str]:
+    from indexer.library_index import read_labels
+
+    return read_labels(labels, label_column) if labels is not None else {}
+
+
+def _print(report: dict[str, Any]) -> None:
+    sys.stdout.write(json.dumps(report, indent=2) + "\n")
+
+
+@index_app.command("build")
+def build(
+    sources: Annotated[list[Path], typer.Argument(help="Motion files or folders")],
+    index: IndexOption,
+    labels: Annotated[Path | None, typer.Option(help="CSV with 'file' and a label column")] = None,
+    label_column: Annotated[str, typer.Option(help="The label column of --labels")] = "label",
+    tag: Annotated[list[str] | None, typer.Option(help="Tag every clip (repeatable)")] = None,
+) -> None:
+    """Learn the models over the clips and write a new bundle (swapped in atomically)."""
+    from indexer.library_index import build_index
+
+    try:
+        report = build_index(sources, index, labels=_labels(labels, label_column), tags=tag or [])
+    except MotionError as exc:
+        raise _fail(exc) from exc
+    _print({"index": str(index), **report.as_dict()})
+
+
+@index_app.command("add")
+def add(
+    files: Annotated[list[Path], typer.Argument(help="Motion files or folders")],
+    index: IndexOption,
+    labels: Annotated[Path | None, typer.Option(help="CSV with 'file' and a label column")] = None,
+    label_column: Annotated[str, typer.Option(help="The label column of --labels")] = "label",
+    tag: Annotated[list[str] | None, typer.Option(help="Tag every clip (repeatable)")] = None,
+) -> None:
+    """Add clips with the bundle's own models (the dictionary is not relearned)."""
+    from indexer.library_index import add_to_index
+
+    try:
+        report = add_to_index(files, index, labels=_labels(labels, label_column), tags=tag or [])
+    except MotionError as exc:
+        raise _fail(exc) from exc
+    _print({"index": str(index), **report.as_dict()})
+
+
+@index_app.command("remove")
+def remove(
+    ids: Annotated[list[int], typer.Argument(help="Clip ids")],
+    index: IndexOption,
+) -> None:
+    """Remove clips by id."""
+    from indexer.library_index import remove_from_index
+
+    try:
+        removed = remove_from_index(ids, index)
+    except MotionError as exc:
+        raise _fail(exc) from exc
+    _print({"index": str(index), "removed": removed})
+
+
+@index_app.command("info")
+def info(index: IndexOption) -> None:
+    """Counts, parameters, files and checksums of a bundle (it is verified on the way)."""
+    from indexer.bundle import IndexBundle
+
+    try:
+        with IndexBundle.open(index) as bundle:
+            manifest = bundle.manifest
+            labels: dict[str, int] = {}
+            for record in bundle.clips():
+                key = record.label or "(none)"
+                labels[key] = labels.get(key, 0) + 1
+    except MotionError as exc:
+        raise _fail(exc) from exc
+    _print({"index": str(index), "clips": len(bundle), "labels": labels, "manifest": manifest})
+
+
+def search(
+    query: Annotated[Path, typer.Argument(help="A BVH, TRC or Kinect recording")],
+    index: IndexOption,
+    k: Annotated[int, typer.Option("-k", min=1, max=1000, help="Results")] = 20,
+    method: Annotated[str, typer.Option(help="Ranking method")] = "embed+band-dtw",
+    label: Annotated[str | None, typer.Option(help="Only clips with this label")] = None,
+    tag: Annotated[list[str] | None, typer.Option(help="Only clips with these tags")] = None,
+    min_duration: Annotated[float | None, typer.Option(help="Seconds")] = None,
+    max_duration: Annotated[float | None, typer.Option(help="Seconds")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON")] = False,
+) -> None:
+    """The clips of the library that move most like QUERY."""
+    from indexer.catalog import ClipFilter
+    from indexer.engine import METHODS
+    from indexer.library_index import LibraryIndex, load_clip
+
+    if method not in METHODS:
+        raise typer.BadParameter(f"unknown method {method!r}; known: {', '.join(METHODS)}")
+    filters = None
+    if label or tag or min_duration is not None or max_duration is not None:
+        filters = ClipFilter(
+            label=label, tags=tuple(tag or ()), min_duration=min_duration, max_duration=max_duration
+        )
+    try:
+        with LibraryIndex(index) as library:
+            hits, timings = library.search(
+                load_clip(query).motion,
+                k=k,
+                method=method,
+                filters=filters,
+            )
+    except MotionError as exc:
+        raise _fail(exc) from exc
+    result = {
+        "query": str(query),
+        "method": method,
+        "k": k,
+        "results": [h.as_dict() for h in hits],
+        "timings_ms": timings,
+    }
+    if as_json:
+        _print(result)
+        return
+    table = Table("rank", "id", "label", "score", "duration s", "source", title=str(query))
+    for rank, hit in enumerate(hits, 1):
+        table.add_row(
+            str(rank),
+            str(hit.id),
+            hit.label or "",
+            f"{hit.score:.3f}",
+            f"{hit.duration_s:.2f}",
+            Path(hit.source_path).name,
+        )
+    Console().print(table)
+    Console().print(f"{timings['total_ms']:.1f} ms")

@@ -1,0 +1,113 @@
+"""Index bundles built from motion files: build, search, add without relearning, remove."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from indexer.bundle import CorruptBundleError, IndexBundle
+from indexer.catalog import ClipFilter
+from indexer.engine import METHODS
+from indexer.library_index import (
+    LibraryIndex,
+    QueryTooShortError,
+    add_to_index,
+    build_index,
+    load_clip,
+    read_labels,
+    remove_from_index,
+)
+from motion.sample_data import generate_library
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    root = Path(tmp_path_factory.mktemp("lib"))
+    generate_library(root / "lib", clips_per_class=3, seed=4)
+    labels = read_labels(root / "lib" / "labels.csv", "label")
+    report = build_index([root / "lib"], root / "index", labels=labels, progress=False)
+    assert len(report.added) == 24 and not report.skipped
+    return root / "lib", root / "index"
+
+
+def test_every_method_finds_the_query_clip_first(built: tuple[Path, Path]) -> None:
+    lib, index = built
+    query = load_clip(lib / "kick_01.bvh").motion
+    with LibraryIndex(index) as library:
+        for method in METHODS:
+            hits, timings = library.search(query, k=5, method=method)
+            assert hits[0].source_path.endswith("kick_01.bvh"), method
+            assert hits[0].label == "kick"
+            assert timings["total_ms"] > 0
+
+
+def test_filters_and_exclusion(built: tuple[Path, Path]) -> None:
+    lib, index = built
+    query = load_clip(lib / "walk_00.bvh").motion
+    with LibraryIndex(index) as library:
+        hits, _ = library.search(query, k=50, filters=ClipFilter(label="run"))
+        assert hits and {h.label for h in hits} == {"run"}
+        first, _ = library.search(query, k=1)
+        hits, _ = library.search(query, k=3, exclude=[first[0].id])
+        assert first[0].id not in {h.id for h in hits}
+
+
+def test_add_keeps_the_models_and_duplicates_are_reported(
+    built: tuple[Path, Path], tmp_path: Path
+) -> None:
+    lib, index = built
+    copy = tmp_path / "index"
+    copy_bundle(index, copy)
+    before = IndexBundle.open(copy)
+    model_sha = before.manifest["files"]
+    before.close()
+    extra = tmp_path / "extra"
+    generate_library(extra, clips_per_class=1, seed=99)
+    report = add_to_index([extra / "clap_00.bvh", lib / "walk_00.bvh"], copy, progress=False)
+    assert len(report.added) == 1 and len(report.duplicates) == 1
+    with IndexBundle.open(copy) as after:
+        assert len(after) == 25
+        for name, entry in model_sha.items():
+            if name.startswith("model/"):
+                assert after.manifest["files"][name] == entry
+    assert remove_from_index(report.added, copy) == 1
+    with IndexBundle.open(copy) as after:
+        assert len(after) == 24
+
+
+def copy_bundle(src: Path, dst: Path) -> None:
+    import shutil
+
+    shutil.copytree(src, dst)
+
+
+def test_a_damaged_bundle_is_refused(built: tuple[Path, Path], tmp_path: Path) -> None:
+    _, index = built
+    copy = tmp_path / "index"
+    copy_bundle(index, copy)
+    target = next(p for p in (copy / "model").iterdir())
+    data = bytearray(target.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    target.write_bytes(bytes(data))
+    with pytest.raises(CorruptBundleError):
+        LibraryIndex(copy)
+
+
+def test_a_one_frame_query_is_a_typed_error(built: tuple[Path, Path]) -> None:
+    lib, index = built
+    query = load_clip(lib / "walk_00.bvh").motion
+    one = type(query)(
+        **{
+            **query.__dict__,
+            "positions": query.positions[:1],
+            "root_trajectory": query.root_trajectory[:1],
+            "tracking": query.tracking[:1],
+            "filled": query.filled[:1],
+            "valid": query.valid[:1],
+        }
+    )
+    with LibraryIndex(index) as library, pytest.raises(QueryTooShortError):
+        library.search(one, k=3, method="stpm")
+    assert np.isfinite(query.positions).all()
