@@ -16,7 +16,7 @@ import time
 from collections.abc import Callable
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict
 
 import numba
 import numpy as np
@@ -46,11 +46,9 @@ def _library_frames(clips_per_class: int, seed: int) -> FloatArray:
     return frames
 
 
-def _unit_atoms(frames: FloatArray, mean: FloatArray) -> FloatArray:
-    """Mean-removed, unit-norm frames as dictionary columns, shape (n_features, n_frames)."""
-    centred = frames - mean
-    norms = np.linalg.norm(centred, axis=1)
-    return np.ascontiguousarray((centred[norms > 1e-9] / norms[norms > 1e-9, None]).T)
+def _centred(center: bool | None, dictionary: ArrayLike | None) -> bool:
+    """Whether frames are mean-removed: by default only when the atoms are built here."""
+    return dictionary is None if center is None else center
 
 
 def bench_data(
@@ -60,13 +58,24 @@ def bench_data(
     seed: int = 0,
     clips_per_class: int = 6,
     dictionary: ArrayLike | None = None,
+    center: bool | None = None,
 ) -> tuple[FloatArray, FloatArray, int]:
     """The dictionary and frames of one benchmark run.
 
-    Library frames are shuffled; unless ``dictionary`` is given, the first distinct ones become
-    the ``n_atoms`` atoms, and the frames to code are drawn from the rest (all of them, tiled and
-    shuffled, when fewer than ``n_frames`` remain; otherwise a random subset). Frames are
-    mean-removed with the library mean, like the atoms.
+    Library frames are shuffled; unless ``dictionary`` is given, the first ``n_atoms`` distinct
+    ones, mean-removed (library mean) and normalised, become the atoms, and the frames to code
+    are drawn from the rest: a random subset, or all of them tiled and shuffled when fewer than
+    ``n_frames`` remain.
+
+    Parameters
+    ----------
+    n_frames, n_atoms, seed, clips_per_class
+        See :func:`bench_encode`.
+    dictionary : array_like of shape (63, n_atoms), optional
+        Use these atoms; the frames are then drawn from the whole library.
+    center : bool, optional
+        Remove the library mean from the frames to code; by default only when the atoms are
+        built here (they are mean-removed too).
 
     Returns
     -------
@@ -80,12 +89,15 @@ def bench_data(
     mean = library.mean(axis=0)
     order = rng.permutation(library.shape[0])
     if dictionary is None:
+        centred = library[order] - mean
+        norms = np.linalg.norm(centred, axis=1)
         # Distinct poses only: identical atoms tie on |α| and make the two codes differ arbitrarily.
         _, first = np.unique(np.round(library[order], 6), axis=0, return_index=True)
-        chosen = np.sort(first)[:n_atoms]
-        if chosen.size < n_atoms:
-            raise ValueError(f"the library has only {chosen.size} distinct frames")
-        D = _unit_atoms(library[order[chosen]], mean)
+        usable = np.sort(first[norms[first] > 1e-9])
+        if usable.size < n_atoms:
+            raise ValueError(f"the library has only {usable.size} distinct frames")
+        chosen = usable[:n_atoms]
+        D = np.ascontiguousarray((centred[chosen] / norms[chosen, None]).T)
         pool = np.delete(order, chosen)
     else:
         D = np.ascontiguousarray(dictionary, dtype=np.float64)
@@ -98,8 +110,10 @@ def bench_data(
         picked = rng.choice(pool, size=n_frames, replace=False)
     else:
         picked = rng.permutation(np.resize(pool, n_frames))
-    frames = np.ascontiguousarray(library[picked] - mean)
-    return D, frames, int(library.shape[0])
+    frames = library[picked]
+    if _centred(center, dictionary):
+        frames = frames - mean
+    return D, np.ascontiguousarray(frames), int(library.shape[0])
 
 
 def _timed(
@@ -127,9 +141,17 @@ def _canonical(
     return np.take_along_axis(keyed, order, axis=1), np.take_along_axis(coefs, order, axis=1)
 
 
+class CodeAgreement(TypedDict):
+    """See :func:`compare_codes`."""
+
+    support_agreement: float
+    coef_max_abs_diff: float | None
+    coef_max_rel_diff: float | None
+
+
 def compare_codes(
     ours: tuple[IndexArray, FloatArray], reference: tuple[IndexArray, FloatArray], n_atoms: int
-) -> dict[str, float]:
+) -> CodeAgreement:
     """How far two padded codings of the same frames agree.
 
     Returns
@@ -137,7 +159,8 @@ def compare_codes(
     dict
         ``support_agreement`` (fraction of frames with equal support sets),
         ``coef_max_abs_diff`` and ``coef_max_rel_diff`` (largest coefficient difference over the
-        agreeing frames, absolute and relative to that frame's largest coefficient).
+        agreeing frames, absolute and relative to that frame's largest coefficient; None when no
+        frame agrees, so that the result stays strict JSON).
     """
     idx_a, val_a = _canonical(*ours, n_atoms)
     idx_b, val_b = _canonical(*reference, n_atoms)
@@ -145,8 +168,7 @@ def compare_codes(
         raise ValueError(f"code shapes differ: {idx_a.shape} and {idx_b.shape}")
     same = np.all(idx_a == idx_b, axis=1)
     if not same.any():
-        return {"support_agreement": 0.0, "coef_max_abs_diff": float("nan"),
-                "coef_max_rel_diff": float("nan")}  # fmt: skip
+        return {"support_agreement": 0.0, "coef_max_abs_diff": None, "coef_max_rel_diff": None}
     diff = np.abs(val_a[same] - val_b[same]).max(axis=1)
     scale = np.maximum(np.abs(val_b[same]).max(axis=1), np.finfo(np.float64).tiny)
     return {
@@ -174,6 +196,7 @@ def bench_encode(
     repeats: int = 3,
     dictionary: ArrayLike | None = None,
     clips_per_class: int = 6,
+    center: bool | None = None,
     single_thread_reference: bool = True,
 ) -> dict[str, Any]:
     """Time Batch-OMP against scikit-learn's ``orthogonal_mp_gram`` on the same frames.
@@ -194,6 +217,9 @@ def bench_encode(
         A learned dictionary (e.g. from K-SVD) to use instead of library frames.
     clips_per_class : int
         Size of the generated library.
+    center : bool, optional
+        Remove the library mean from the frames; by default only with the generated dictionary,
+        whose atoms are mean-removed.
     single_thread_reference : bool
         Also time scikit-learn under ``threadpoolctl.threadpool_limits(1)`` when available.
 
@@ -218,12 +244,14 @@ def bench_encode(
         seed=seed,
         clips_per_class=clips_per_class,
         dictionary=dictionary,
+        center=center,
     )
     q = int(D.shape[1])
     start = time.perf_counter()
     batch_omp(D, X[:_WARMUP_FRAMES], n_nonzero)
     jit_s = time.perf_counter() - start
     misses = jit_cache_misses()
+    sklearn_omp(D, X[:_WARMUP_FRAMES], n_nonzero)  # its first call pays lazy set-up too
     t_ours, cpu_ours, ours = _timed(batch_omp, D, X, n_nonzero, repeats)
     t_ref, cpu_ref, ref = _timed(sklearn_omp, D, X, n_nonzero, repeats)
     n = int(X.shape[0])
@@ -247,6 +275,7 @@ def bench_encode(
         "jit_cache_hit": misses == 0,
         "library_frames": library_frames,
         "dictionary": "given" if dictionary is not None else "library frames",
+        "centered": _centred(center, dictionary),
     }
     if single_thread_reference:
         try:

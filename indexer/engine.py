@@ -17,6 +17,7 @@ Methods (all rank by a distance, lower first):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -76,7 +77,10 @@ class RankingParams:
         Clips more than this many times longer or shorter than the query rank after all others
         (still in DTW order among themselves); None disables the gate.
     candidates : int
-        First-stage candidates re-ranked by DTW.
+        First-stage candidates re-ranked by DTW, at least.
+    candidate_fraction : float
+        ... or this fraction of the library, when more (recall@20 against the exact ranking
+        fell to 0.84 at 100,000 clips with 200 candidates and was 0.965 with 1,000).
     squared : bool
         Squared Euclidean step costs in the DTW (see :func:`indexer.band_dtw.band_dtw`).
     """
@@ -84,7 +88,14 @@ class RankingParams:
     window_s: float = 0.27
     max_duration_ratio: float | None = 3.0
     candidates: int = 200
+    candidate_fraction: float = 0.01
     squared: bool = False
+
+    def candidate_count(self, library_size: int) -> int:
+        """How many first-stage candidates to re-rank in a library of this size."""
+        return min(
+            library_size, max(self.candidates, math.ceil(self.candidate_fraction * library_size))
+        )
 
 
 @dataclass
@@ -154,6 +165,7 @@ class Ranker:
         self.bags: FloatArray | None = None
         if codes and codes[0].descriptor is not None and n_columns is not None:
             self.stpm = DescriptorMatrix([c.descriptor for c in codes if c.descriptor], n_columns)
+        if codes and codes[0].bag is not None:
             self.bags = np.stack([c.bag for c in codes if c.bag is not None])
 
     def __len__(self) -> int:
@@ -199,7 +211,7 @@ class Ranker:
         first = self._first_stage(query, method)
         if method in ("stpm", "bag-of-codes"):
             return first
-        k = min(self.params.candidates, n)
+        k = self.params.candidate_count(n)
         top = np.argsort(first, kind="stable")[:k].astype(np.int64)
         dtw = self._dtw(query, top)
         out = np.empty(n)

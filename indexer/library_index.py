@@ -354,8 +354,11 @@ class LibraryIndex:
         t0 = time.perf_counter()
         code = self.encode(motion)
         t1 = time.perf_counter()
+        excluded = np.fromiter(exclude, dtype=np.int64)
+        restricted = filters is not None or excluded.size > 0
         allowed = self.bundle.ids_matching(filters) if filters is not None else self.bundle.ids
-        allowed = np.setdiff1d(allowed, np.fromiter(exclude, dtype=np.int64))
+        if excluded.size:
+            allowed = np.setdiff1d(allowed, excluded)
         if allowed.size == 0:
             return [], {"encode_ms": (t1 - t0) * 1e3}
         if method == "bag-of-codes":
@@ -374,11 +377,13 @@ class LibraryIndex:
             order = np.argsort(first, kind="stable")
             cand_ids, cand_first = allowed[order], first[order]
         else:
-            n_cand = max(k, self.params.candidates)
+            n_cand = max(k, self.params.candidate_count(allowed.size))
             if method == "band-dtw":
                 n_cand = allowed.size
             ids, dist = self.bundle.vector_search(
-                code.embedding, min(n_cand, allowed.size), allowed_ids=allowed
+                code.embedding,
+                min(n_cand, allowed.size),
+                allowed_ids=allowed if restricted else None,
             )
             keep = ids >= 0
             cand_ids, cand_first = ids[keep].astype(np.int64), dist[keep].astype(np.float64)
@@ -386,7 +391,11 @@ class LibraryIndex:
         if method in ("stpm", "bag-of-codes"):
             final_ids, scores = cand_ids[:k], cand_first[:k]
         else:
-            top = cand_ids[: max(k, self.params.candidates)] if method != "band-dtw" else cand_ids
+            top = (
+                cand_ids[: max(k, self.params.candidate_count(allowed.size))]
+                if method != "band-dtw"
+                else cand_ids
+            )
             reranked = self._dtw(code, top)
             order = np.argsort(reranked, kind="stable")[:k]
             final_ids, scores = top[order], reranked[order]

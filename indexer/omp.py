@@ -14,9 +14,9 @@ Implementation of the K-SVD Algorithm using Batch Orthogonal Matching Pursuit": 
 
 until ``n_nonzero`` atoms are selected or the residual norm² ``‖x‖² − ‖L⁻¹α⁰[I]‖²`` falls to
 ``tol``. Signals are spread over the numba threads with ``prange``; the kernels are compiled once
-per machine (``cache=True``). The correlations are computed inside the kernel rather than as one
-BLAS product: on a small machine BLAS's own spinning threads compete with numba's, and the
-batch-sized ``(n_signals, n_atoms)`` array is never needed.
+per machine (``cache=True``). Neither ``G`` nor the correlations are BLAS products: on a small
+machine BLAS's own threads, left spinning after a call, compete with numba's, and the
+batch-sized ``(n_signals, n_atoms)`` array of correlations is never needed.
 
 :func:`sklearn_omp` wraps :func:`sklearn.linear_model.orthogonal_mp_gram` with the same inputs
 and output layout, as the reference for tests and benchmarks.
@@ -33,7 +33,6 @@ import numba
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
-from sklearn.linear_model import orthogonal_mp_gram
 
 FloatArray = NDArray[np.float64]
 IndexArray = NDArray[np.int32]
@@ -241,9 +240,29 @@ def _omp_parallel(
         _omp_range(G, D, X, n_iter, tol, out_idx, out_coef, start, stop)
 
 
+@_njit(cache=True, nogil=True)
+def _gram(D: FloatArray) -> FloatArray:
+    """``DᵀD`` for ``D`` of shape (n_features, n_atoms), as an (n_atoms, n_atoms) array.
+
+    Both triangles are computed (faster than one triangle and a mirror) and come out exactly
+    symmetric, the products being summed in the same order.
+    """
+    n_features, n_atoms = D.shape
+    G = np.zeros((n_atoms, n_atoms))
+    # Row a of G is finished before the next, so it stays in L1 while D streams from L2.
+    for a in range(n_atoms):
+        g = G[a]
+        for f in range(n_features):
+            row = D[f]
+            da = row[a]
+            for b in range(n_atoms):
+                g[b] += da * row[b]
+    return G
+
+
 def jit_cache_misses() -> int:
     """Compilations of the numba kernels in this process (0 when all came from the cache)."""
-    kernels: tuple[Any, ...] = (_omp_parallel, _omp_range, _omp_one)
+    kernels: tuple[Any, ...] = (_omp_parallel, _omp_range, _omp_one, _gram)
     return sum(sum(kernel.stats.cache_misses.values()) for kernel in kernels)
 
 
@@ -338,7 +357,8 @@ def batch_omp(
     coefs = np.zeros((n_signals, width), dtype=np.float64)
     if n_signals == 0:
         return indices, coefs
-    G = np.ascontiguousarray(D.T @ D)
+    # Not a BLAS product: BLAS threads left spinning after it would compete with numba's.
+    G = _gram(D)
     tol_value = -1.0 if tol is None else float(tol)
     # Multiply-adds per signal: correlations, then the α updates (which dominate the Cholesky).
     work = n_signals * n_atoms * (n_features + n_iter * (n_iter + 1) // 2)
@@ -373,6 +393,8 @@ def sklearn_omp(
         selection order is lost), padded with -1.
     coefs : ndarray of shape (n_signals, min(n_nonzero, n_atoms)) of float64
     """
+    from sklearn.linear_model import orthogonal_mp_gram  # only the reference needs sklearn
+
     D = _check_dictionary(dictionary)
     n_features, n_atoms = D.shape
     X = _check_signals(signals, n_features)

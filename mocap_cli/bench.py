@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
+from pathlib import Path
 from typing import Annotated, Any
 
 import typer
@@ -30,4 +31,21 @@ def encode(
         result = bench_encode_suite(n_frames=frames, repeats=repeats)
     else:
         result = bench_encode(n_frames=frames, n_atoms=q or 700, n_nonzero=m or 35, repeats=repeats)
+    sys.stdout.write(json.dumps(result, indent=2 if as_json else None) + "\n")
+
+
+@bench_app.command("query")
+def query(
+    index: Annotated[Path, typer.Option("--index", help="An index bundle to grow copies of")],
+    clips: Annotated[int, typer.Option(min=1, max=2_000_000, help="Library size N")] = 3000,
+    queries: Annotated[int, typer.Option(min=1, max=10_000, help="Queries timed")] = 50,
+    candidates: Annotated[
+        int | None, typer.Option(help="First-stage candidates (default: the index's own)")
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON (the only output)")] = True,
+) -> None:
+    """p50/p99 of the default pipeline and of exact ranking on an N-clip library, recall@20."""
+    from indexer.bench_query import bench_query
+
+    result = bench_query(index, n_clips=clips, n_queries=queries, candidates=candidates)
     sys.stdout.write(json.dumps(result, indent=2 if as_json else None) + "\n")

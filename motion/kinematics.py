@@ -25,6 +25,8 @@ def local_rotations(clip: BvhClip) -> FloatArray:
     """
     n_frames = clip.n_frames
     out = np.broadcast_to(np.eye(3), (n_frames, len(clip.joints), 3, 3)).copy()
+    # One scipy call per distinct rotation order (usually one for the whole skeleton).
+    by_order: dict[str, list[tuple[int, FloatArray]]] = {}
     for j, (joint, cols) in enumerate(zip(clip.joints, clip.channel_slices(), strict=True)):
         order = joint.rotation_order
         if not order:
@@ -33,7 +35,12 @@ def local_rotations(clip: BvhClip) -> FloatArray:
         angles = np.stack(
             [block[:, joint.channels.index(f"{axis}rotation")] for axis in order], axis=1
         )
-        out[:, j] = Rotation.from_euler(order, angles, degrees=True).as_matrix()
+        by_order.setdefault(order, []).append((j, angles))
+    for order, items in by_order.items():
+        joints = [j for j, _ in items]
+        angles = np.concatenate([a for _, a in items], axis=0)
+        mats = Rotation.from_euler(order, angles, degrees=True).as_matrix()
+        out[:, joints] = mats.reshape(len(joints), n_frames, 3, 3).transpose(1, 0, 2, 3)
     return out
 
 

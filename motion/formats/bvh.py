@@ -261,6 +261,31 @@ def _data_rows(lines: list[str], start: int) -> Iterator[tuple[int, str]]:
             yield i + 1, line
 
 
+_CHUNK_ROWS = 256
+
+
+def _convert(
+    tokens: list[str], row_lines: list[int], n_channels: int, file: str, first_row: int
+) -> FloatArray:
+    """Rows of tokens to floats in one call; rows are located only when something is wrong."""
+    try:
+        block = np.array(tokens, dtype=np.float64).reshape(len(row_lines), n_channels)
+    except ValueError:
+        index = next(i for i, t in enumerate(tokens) if not _is_float(t))
+        raise MotionFormatError(
+            f"not a number: {tokens[index][:40]!r}", file=file, line=row_lines[index // n_channels]
+        ) from None
+    finite = np.isfinite(block).all(axis=1)
+    if not finite.all():
+        bad = int(np.flatnonzero(~finite)[0])
+        raise MotionFormatError(
+            f"frame {first_row + bad + 1} has a NaN or infinite value",
+            file=file,
+            line=row_lines[bad],
+        )
+    return block
+
+
 def _parse_values(
     lines: list[str], start: int, frames: int, n_channels: int, file: str, limits: ReadLimits
 ) -> FloatArray:
@@ -273,32 +298,34 @@ def _parse_values(
         capacity = frames
     values = np.empty((capacity, n_channels), dtype=np.float64)
     row = 0
+    tokens: list[str] = []
+    row_lines: list[int] = []
     for lineno, line in _data_rows(lines, start):
         if len(line) > limits.max_line_chars:
             raise LimitExceededError(
                 f"line longer than {limits.max_line_chars} characters", file=file, line=lineno
             )
-        if row >= frames:
+        if row + len(row_lines) >= frames:
             raise MotionFormatError(
                 f"more frame lines than the {frames} declared", file=file, line=lineno
             )
-        tokens = line.split()
-        if len(tokens) != n_channels:
+        parts = line.split()
+        if len(parts) != n_channels:
             raise MotionFormatError(
-                f"frame {row + 1} has {len(tokens)} values, the hierarchy declares {n_channels}",
+                f"frame {row + len(row_lines) + 1} has {len(parts)} values, the hierarchy "
+                f"declares {n_channels}",
                 file=file,
                 line=lineno,
             )
-        try:
-            values[row] = np.array(tokens, dtype=np.float64)
-        except ValueError:
-            bad = next(t for t in tokens if not _is_float(t))
-            raise MotionFormatError(f"not a number: {bad[:40]!r}", file=file, line=lineno) from None
-        if not np.all(np.isfinite(values[row])):
-            raise MotionFormatError(
-                f"frame {row + 1} has a NaN or infinite value", file=file, line=lineno
-            )
-        row += 1
+        tokens.extend(parts)
+        row_lines.append(lineno)
+        if len(row_lines) == _CHUNK_ROWS:
+            values[row : row + _CHUNK_ROWS] = _convert(tokens, row_lines, n_channels, file, row)
+            row += _CHUNK_ROWS
+            tokens, row_lines = [], []
+    if row_lines and n_channels:
+        values[row : row + len(row_lines)] = _convert(tokens, row_lines, n_channels, file, row)
+    row += len(row_lines)
     if row != frames and n_channels:  # without channels, frame lines are blank (and skipped)
         raise MotionFormatError(
             f"{frames} frames declared, {row} found", file=file, line=_last_line(lines)

@@ -79,3 +79,14 @@ def test_unknown_method_and_missing_stpm_are_errors(library: tuple) -> None:
         ranker.distances(plain[0], "nearest")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="no STPM"):
         ranker.distances(plain[0], "stpm")
+
+
+def test_descriptors_without_bags_serve_stpm_and_refuse_bag_of_codes(library: tuple) -> None:
+    codes, _, model = library
+    no_bags = [
+        type(c)(sequence=c.sequence, embedding=c.embedding, descriptor=c.descriptor) for c in codes
+    ]
+    ranker = Ranker(no_bags, target_fps=15.0, n_columns=model.pyramid.n_columns)
+    assert np.all(np.isfinite(ranker.distances(no_bags[0], "stpm")))
+    with pytest.raises(ValueError, match="no bag-of-codes"):
+        ranker.distances(no_bags[0], "bag-of-codes")

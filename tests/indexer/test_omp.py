@@ -16,7 +16,7 @@ FloatArray = NDArray[np.float64]
 
 def unit_dictionary(rng: np.random.Generator, n_features: int, n_atoms: int) -> FloatArray:
     D = rng.standard_normal((n_features, n_atoms))
-    return D / np.linalg.norm(D, axis=0)
+    return np.asarray(D / np.linalg.norm(D, axis=0), dtype=np.float64)
 
 
 def reconstruct(D: FloatArray, indices: NDArray[np.int32], coefs: FloatArray) -> FloatArray:
@@ -71,7 +71,8 @@ def test_supports_and_coefficients_match_sklearn_on_real_frames(
     agreement = compare_codes(ours, reference, n_atoms)
 
     assert agreement["support_agreement"] >= 0.99
-    assert agreement["coef_max_rel_diff"] <= 1e-6
+    rel_diff = agreement["coef_max_rel_diff"]
+    assert rel_diff is not None and rel_diff <= 1e-6
     same = np.all(np.sort(ours[0], axis=1) == np.sort(reference[0], axis=1), axis=1)
     np.testing.assert_allclose(
         codes_to_dense(*ours, n_atoms)[same],

@@ -103,6 +103,12 @@ def test_index_build_search_info_and_remove(library: Path, tmp_path: Path) -> No
     info = json.loads(mocap("index", "info", "--index", index).stdout)
     assert info["clips"] == 16 and info["labels"]["wave"] == 2
     assert info["manifest"]["method"]["default"] == "embed+band-dtw"
+    bench = mocap("bench", "query", "--index", index, "--clips", "40", "--queries", "3")
+    assert bench.returncode == 0, bench.stderr
+    figures = json.loads(bench.stdout)
+    assert figures["clips"] == 40 and 0.0 <= figures["recall_at_20"] <= 1.0
+    for key in ("p50_ms", "p99_ms", "exact_p50_ms", "bytes_per_clip_disk"):
+        assert figures[key] > 0
     removed = mocap("index", "remove", str(found["results"][0]["id"]), "--index", index)
     assert removed.returncode == 0, removed.stderr
     assert json.loads(mocap("index", "info", "--index", index).stdout)["clips"] == 15
