@@ -91,6 +91,20 @@ class RankingParams:
     candidate_fraction: float = 0.01
     squared: bool = False
 
+    def window_frames(self, fps: float) -> int:
+        """The band half-width in frames of sequences at ``fps``."""
+        return max(0, round(self.window_s * fps))
+
+    def rerank(
+        self, store: SequenceStore, query: NDArray[Any], rows: IntArray | None, fps: float
+    ) -> FloatArray:
+        """Banded DTW from ``query`` to ``rows`` of ``store`` (all when None), duration-gated."""
+        d = store.distances(query, rows, self.window_frames(fps), squared=self.squared)
+        lengths = np.diff(store.offsets) // store.dims
+        return d + gate_penalty(
+            query.shape[0], lengths if rows is None else lengths[rows], self.max_duration_ratio
+        )
+
     def candidate_count(self, library_size: int) -> int:
         """How many first-stage candidates to re-rank in a library of this size."""
         return min(
@@ -157,7 +171,6 @@ class Ranker:
         self.params = params or RankingParams()
         self.target_fps = target_fps
         self.store = SequenceStore([c.sequence for c in codes])
-        self.lengths = np.array([c.sequence.shape[0] for c in codes], dtype=np.float64)
         embeddings = np.stack([c.embedding for c in codes]).astype(np.float32)
         self.faiss = faiss.IndexFlatL2(embeddings.shape[1])
         self.faiss.add(embeddings)
@@ -169,17 +182,14 @@ class Ranker:
             self.bags = np.stack([c.bag for c in codes if c.bag is not None])
 
     def __len__(self) -> int:
-        return len(self.lengths)
+        return len(self.store)
 
     @property
     def window(self) -> int:
-        return max(0, round(self.params.window_s * self.target_fps))
+        return self.params.window_frames(self.target_fps)
 
     def _dtw(self, query: ClipCode, rows: IntArray) -> FloatArray:
-        d = self.store.distances(query.sequence, rows, self.window, squared=self.params.squared)
-        return d + gate_penalty(
-            query.sequence.shape[0], self.lengths[rows], self.params.max_duration_ratio
-        )
+        return self.params.rerank(self.store, query.sequence, rows, self.target_fps)
 
     def _first_stage(self, query: ClipCode, method: Method) -> FloatArray:
         """Distances of every row under the first stage of ``method``."""

@@ -28,7 +28,6 @@ from indexer.engine import (
     Method,
     RankingParams,
     RetrievalModel,
-    gate_penalty,
 )
 from indexer.progress import progress_bar
 from indexer.pyramid import Descriptor, DescriptorMatrix, TooShortError
@@ -303,16 +302,9 @@ class LibraryIndex:
         except TooShortError as exc:
             raise QueryTooShortError(str(exc)) from exc
 
-    def _window(self) -> int:
-        return max(0, round(self.params.window_s * self.model.sequences.target_fps))
-
     def _dtw(self, code: ClipCode, ids: NDArray[np.int64]) -> NDArray[np.float64]:
         store = SequenceStore([self.bundle.sequence(int(i)) for i in ids])
-        lengths = np.array([store.offsets[k + 1] - store.offsets[k] for k in range(len(ids))])
-        dist = store.distances(code.sequence, None, self._window(), squared=self.params.squared)
-        return dist + gate_penalty(
-            code.sequence.shape[0], lengths // store.dims, self.params.max_duration_ratio
-        )
+        return self.params.rerank(store, code.sequence, None, self.model.sequences.target_fps)
 
     def _bag_matrix(self) -> NDArray[np.float64]:
         if self._bags is None:

@@ -31,6 +31,16 @@ from indexer.progress import progress_bar
 from indexer.pyramid import Normalisation
 from indexer.sequences import SequenceEncoder, resample
 
+PRINTED_KEYS = (
+    "n_clips",
+    "n_classes",
+    "method",
+    "map",
+    "precision_at_10",
+    "tp_top20",
+    "query_ms_p50",
+)
+"""What ``mocap eval retrieval`` prints without ``--json`` (besides the baselines)."""
 SUMMARY_KEYS = (
     "map",
     "precision_at_10",

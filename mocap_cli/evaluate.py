@@ -55,7 +55,7 @@ def retrieval(
     """Leave-one-out retrieval over a labelled library, with baselines, as JSON."""
     from indexer.engine import METHODS
     from indexer.library import load_labelled, parse_filters
-    from indexer.retrieval_eval import EvalSettings, run_retrieval_eval
+    from indexer.retrieval_eval import PRINTED_KEYS, EvalSettings, run_retrieval_eval
 
     if method not in METHODS:
         raise typer.BadParameter(f"unknown method {method!r}; known: {', '.join(METHODS)}")
@@ -94,24 +94,11 @@ def retrieval(
         raise typer.Exit(code=2) from exc
     if out is not None:
         (out / "retrieval.json").write_text(json.dumps(result, indent=2))
-    printed: dict[str, Any] = (
-        result
-        if as_json
-        else {
-            k: result[k]
-            for k in (
-                "n_clips",
-                "n_classes",
-                "method",
-                "map",
-                "precision_at_10",
-                "tp_top20",
-                "query_ms_p50",
-            )
-            if k in result
-        }
-        | ({"baselines": result["baselines"]} if "baselines" in result else {})
-    )
+    printed: dict[str, Any] = result
+    if not as_json:
+        printed = {k: result[k] for k in PRINTED_KEYS if k in result}
+        if "baselines" in result:
+            printed["baselines"] = result["baselines"]
     sys.stdout.write(json.dumps(printed, indent=2) + "\n")
 
 
