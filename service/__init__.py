@@ -1,0 +1,1 @@
+"""The FastAPI server: REST for animation tools, a websocket for a Kinect bridge."""

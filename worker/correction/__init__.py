@@ -1,0 +1,1 @@
+"""Kinect posture correction: reliability, GP spatial prior, per-frame reconstruction (thesis Ch. 5)."""

@@ -1,0 +1,1 @@
+"""Jobs as database records, a local lease-based worker and a Dramatiq scale-out path."""
