@@ -26,11 +26,14 @@ from mocap_cli.bench import bench_app  # noqa: E402
 from mocap_cli.evaluate import eval_app  # noqa: E402
 from mocap_cli.index import index_app  # noqa: E402
 from mocap_cli.index import search as search_command  # noqa: E402
+from mocap_cli.serve import keys_app, serve  # noqa: E402
 
 app.add_typer(eval_app, name="eval")
 app.add_typer(bench_app, name="bench")
 app.add_typer(index_app, name="index")
 app.command("search")(search_command)
+app.command("serve")(serve)
+app.add_typer(keys_app, name="keys")
 console = Console()
 err_console = Console(stderr=True)
 

@@ -383,3 +383,42 @@ def write_kinect_jsonl(motion: PointMotion, path: str | os.PathLike[str]) -> Pat
     target = Path(path)
     target.write_text(format_kinect_jsonl(motion), encoding="utf-8")
     return target
+
+
+def validate_frame(
+    record: object,
+    *,
+    index: int,
+    name: str,
+    skeleton: str | None = None,
+    previous_timestamp: float | None = None,
+    limits: ReadLimits = DEFAULT_LIMITS,
+) -> tuple[float, list[list[float]], list[int]]:
+    """Check one frame record of a stream, without keeping it.
+
+    Parameters
+    ----------
+    record : object
+        A parsed frame record (a header record is refused).
+    index : int
+        1-based position of the record in its stream, reported as the "line" of an error.
+    name : str
+        The stream's name in error messages.
+    skeleton : {"kinect_v1", "kinect_v2"}, optional
+        When known, fixes the joint count.
+    previous_timestamp : float, optional
+        The previous frame's timestamp; timestamps must not decrease.
+
+    Returns
+    -------
+    timestamp, joints, tracking
+        ``joints`` is a list of 20 or 25 ``[x, y, z]`` (metres) and ``tracking`` their states.
+    """
+    builder = _FrameBuilder(name, limits)
+    builder.skeleton = skeleton
+    if previous_timestamp is not None:
+        builder.timestamps.append(previous_timestamp)
+    if isinstance(record, dict) and "format" in record:
+        raise MotionFormatError("a header is not a frame", file=name, line=index)
+    builder.add(record, index)
+    return builder.timestamps[-1], builder.joints[-1], builder.tracking[-1]

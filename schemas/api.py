@@ -1,0 +1,210 @@
+"""Request and response bodies of the HTTP API (``/v1``), as pydantic models.
+
+The OpenAPI schema the server publishes is generated from these models, so each carries an
+example. Kinect frames in request bodies use the wire format of :mod:`schemas.kinect`.
+"""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from schemas.kinect import KinectFrame
+
+Scope = Literal["search", "ingest", "jobs", "admin"]
+SCOPES: tuple[Scope, ...] = ("search", "ingest", "jobs", "admin")
+
+
+class ErrorBody(BaseModel):
+    """Every error response: the kind of problem and what exactly went wrong."""
+
+    model_config = ConfigDict(
+        json_schema_extra={
+            "examples": [
+                {"error": "MotionFormatError", "detail": "query.bvh:12: expected 'ROOT'"},
+            ]
+        }
+    )
+
+    error: str = Field(description="The error kind, e.g. MotionFormatError, LimitExceeded")
+    detail: Any = Field(description="What is wrong, in words a user can act on")
+
+
+class ClipOut(BaseModel):
+    """One clip of the library."""
+
+    model_config = ConfigDict(
+        json_schema_extra={
+            "examples": [
+                {
+                    "id": 12,
+                    "label": "walk",
+                    "tags": ["sample"],
+                    "source_path": "var/sample/walk_03.bvh",
+                    "content_hash": "9f2c…",
+                    "skeleton": "unreal",
+                    "fps": 30.0,
+                    "frames": 90,
+                    "duration_s": 3.0,
+                    "added": "2026-12-12T10:00:00Z",
+                }
+            ]
+        }
+    )
+
+    id: int
+    label: str | None
+    tags: list[str]
+    source_path: str
+    content_hash: str
+    skeleton: str
+    fps: float
+    frames: int
+    duration_s: float
+    added: datetime
+
+
+class ClipPage(BaseModel):
+    """A page of clips in id order."""
+
+    items: list[ClipOut]
+    total: int = Field(description="Clips matching the filters, over all pages")
+    offset: int
+    limit: int
+
+
+class HitOut(BaseModel):
+    """One search result; ``score`` is a distance: lower is more similar."""
+
+    rank: int
+    id: int
+    score: float
+    label: str | None
+    tags: list[str]
+    source_path: str
+    duration_s: float
+
+
+class SearchResponse(BaseModel):
+    """Ranked results and where the time went (milliseconds)."""
+
+    model_config = ConfigDict(
+        json_schema_extra={
+            "examples": [
+                {
+                    "method": "embed+band-dtw",
+                    "k": 2,
+                    "query": {"name": "wave.bvh", "frames": 96, "fps": 30.0},
+                    "results": [
+                        {
+                            "rank": 1,
+                            "id": 40,
+                            "score": 0.21,
+                            "label": "wave",
+                            "tags": [],
+                            "source_path": "var/sample/wave_02.bvh",
+                            "duration_s": 3.1,
+                        }
+                    ],
+                    "timings_ms": {"read_ms": 4.1, "encode_ms": 1.2, "total_ms": 9.8},
+                }
+            ]
+        }
+    )
+
+    method: str
+    k: int
+    query: dict[str, Any]
+    results: list[HitOut]
+    timings_ms: dict[str, float]
+
+
+class ClipFilterIn(BaseModel):
+    """Metadata criteria; a clip must meet every one that is set."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    label: Annotated[str | None, Field(max_length=200)] = None
+    tags: Annotated[
+        list[Annotated[str, Field(min_length=1, max_length=100)]] | None, Field(max_length=20)
+    ] = None
+    source_contains: Annotated[str | None, Field(max_length=500)] = None
+    min_duration: Annotated[float | None, Field(ge=0, le=1e6)] = None
+    max_duration: Annotated[float | None, Field(ge=0, le=1e6)] = None
+
+
+class FramesSearchRequest(BaseModel):
+    """A search by a Kinect recording sent as JSON (the ``schemas/`` frame format)."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={
+            "examples": [
+                {
+                    "fps": 30.0,
+                    "k": 10,
+                    "frames": [
+                        {"timestamp": 0.0, "joints": [[0.0, 1.0, 2.5]] * 20, "tracking": None}
+                    ],
+                }
+            ]
+        },
+    )
+
+    frames: list[KinectFrame] = Field(min_length=1, description="Kinect frames, in time order")
+    fps: Annotated[float | None, Field(gt=0, le=1000)] = None
+    k: Annotated[int, Field(ge=1, le=1000)] = 20
+    method: str | None = None
+    filters: ClipFilterIn | None = None
+
+
+class MotionOut(BaseModel):
+    """A clip's normalised 20-joint motion, for viewers (centimetres, Y up, facing +Z)."""
+
+    id: int
+    fps: float
+    joints: list[str]
+    bones: list[list[int]] = Field(description="[parent, child] joint indices")
+    frames: list[list[list[float]]] = Field(description="frames × 20 joints × [x, y, z]")
+
+
+class IndexInfo(BaseModel):
+    """What the loaded index bundle holds."""
+
+    path: str
+    clips: int
+    method: dict[str, Any]
+    created: str | None
+    updated: str | None
+    generation: int = Field(description="Incremented each time the server loads the bundle")
+
+
+class AddClipsResponse(BaseModel):
+    """What happened to each uploaded file."""
+
+    added: list[ClipOut]
+    duplicates: list[dict[str, Any]]
+    skipped: list[dict[str, Any]]
+    seconds: float
+
+
+class RemoveClipsRequest(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    ids: list[Annotated[int, Field(ge=0)]] = Field(min_length=1, max_length=10_000)
+
+
+class RemoveClipsResponse(BaseModel):
+    removed: list[int]
+    clips: int
+
+
+class Health(BaseModel):
+    status: Literal["ok"]
+
+
+class Readiness(BaseModel):
+    status: Literal["ready", "not ready"]
+    checks: dict[str, str]

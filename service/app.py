@@ -1,0 +1,97 @@
+"""The app factory: ``create_app(settings)`` builds the FastAPI app and its lifespan resources."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from typing import Any
+
+from fastapi import FastAPI
+from fastapi.openapi.utils import get_openapi
+
+from schemas.api import FramesSearchRequest
+from service.api_keys import KeyVerifier
+from service.body_limit import BodySizeLimitMiddleware
+from service.errors import install_error_handlers
+from service.index_holder import IndexHolder
+from service.metrics import Metrics, MetricsMiddleware
+from service.rate_limit import RateLimiter
+from service.routers import clips, health, library, search, stream
+from service.settings import Settings
+from service.state import AppState
+from worker.database import Base, make_engine
+
+log = logging.getLogger("mocap.service")
+
+DESCRIPTION = """
+Find the clips of a motion library that move like a query (a BVH/TRC upload, Kinect frames,
+or a clip of the library); manage the library. Every route but `/healthz` and `/readyz` needs an
+API key in the `X-API-Key` header (`mocap keys create`). Errors have the body
+`{"error": "<Kind>", "detail": "..."}`.
+"""
+
+
+def prepare_database(url: str) -> Any:
+    engine = make_engine(url)
+    Base.metadata.create_all(engine)
+    return engine
+
+
+def _openapi(app: FastAPI) -> dict[str, Any]:
+    if app.openapi_schema is None:
+        schema = get_openapi(
+            title=app.title,
+            version=app.version,
+            description=app.description,
+            routes=app.routes,
+        )
+        components = schema.setdefault("components", {}).setdefault("schemas", {})
+        extra = FramesSearchRequest.model_json_schema(ref_template="#/components/schemas/{model}")
+        for name, sub in extra.pop("$defs", {}).items():
+            components.setdefault(name, sub)
+        components["FramesSearchRequest"] = extra
+        app.openapi_schema = schema
+    return app.openapi_schema
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """The server app; resources (index, database, metrics) are built when it starts."""
+    settings = settings or Settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        engine = prepare_database(settings.database_url)
+        holder = IndexHolder(settings.index_dir)
+        if not holder.try_load():
+            log.warning("no index loaded from %s: %s", settings.index_dir, holder.last_error)
+        settings.data_dir.mkdir(parents=True, exist_ok=True)
+        state = AppState(
+            settings=settings,
+            engine=engine,
+            holder=holder,
+            metrics=metrics,
+            verifier=KeyVerifier(engine),
+            limiter=RateLimiter(settings.rate_limit_per_minute, settings.rate_limit_burst),
+        )
+        app.state.mocap = state
+        try:
+            yield
+        finally:
+            holder.close()
+            engine.dispose()
+
+    metrics = Metrics()
+    app = FastAPI(
+        title="mocap-service",
+        version="1",
+        description=DESCRIPTION,
+        lifespan=lifespan,
+    )
+    install_error_handlers(app)
+    for router in (health.router, search.router, clips.router, library.router, stream.router):
+        app.include_router(router)
+    app.add_middleware(MetricsMiddleware, metrics=metrics)
+    app.add_middleware(BodySizeLimitMiddleware, max_bytes=settings.max_upload_bytes + 64 * 1024)
+    app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]
+    return app

@@ -1,0 +1,97 @@
+"""Library maintenance behind the admin routes (and the jobs that add clips in batches).
+
+Uploaded files are kept under ``<data_dir>/library/<sha256>/<name>`` before they are indexed, so
+the index never points at a file that could vanish with a temporary directory, and a file that
+was accepted is on disk before the request returns.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from indexer.library_index import BuildReport, add_to_index, remove_from_index
+from service.errors import BadRequestError
+from service.index_holder import IndexHolder
+
+_SAFE = re.compile(r"[^A-Za-z0-9._-]+")
+MOTION_SUFFIXES = {".bvh", ".trc", ".jsonl", ".ndjson", ".txt"}
+
+
+@dataclass(frozen=True)
+class Upload:
+    filename: str
+    data: bytes
+
+
+def safe_name(filename: str) -> str:
+    """A file name without directories or unusual characters, keeping its extension."""
+    base = Path(filename.replace("\\", "/")).name
+    cleaned = _SAFE.sub("_", base).strip("._") or "upload"
+    suffix = Path(base).suffix.lower()
+    if suffix not in MOTION_SUFFIXES:
+        raise BadRequestError(
+            f"{filename!r}: unsupported extension; use one of {', '.join(sorted(MOTION_SUFFIXES))}"
+        )
+    return cleaned[:120]
+
+
+def store_upload(upload: Upload, *, data_dir: Path) -> Path:
+    """Write an upload under its content hash (atomically); returns its path."""
+    digest = hashlib.sha256(upload.data).hexdigest()
+    folder = data_dir / "library" / digest
+    folder.mkdir(parents=True, exist_ok=True)
+    target = folder / safe_name(upload.filename)
+    if not target.exists():
+        tmp = folder / f".{target.name}.{os.getpid()}.tmp"
+        with tmp.open("wb") as fh:
+            fh.write(upload.data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, target)
+    return target
+
+
+def add_uploads(
+    *,
+    holder: IndexHolder,
+    uploads: Sequence[Upload],
+    data_dir: Path,
+    label: str | None = None,
+    tags: Sequence[str] = (),
+) -> BuildReport:
+    """Store the uploads, add them to the bundle with its own models, and reload it."""
+    paths = [store_upload(u, data_dir=data_dir) for u in uploads]
+    return add_paths(holder=holder, paths=paths, label=label, tags=tags)
+
+
+def add_paths(
+    *,
+    holder: IndexHolder,
+    paths: Sequence[Path],
+    label: str | None = None,
+    tags: Sequence[str] = (),
+) -> BuildReport:
+    labels = {p.resolve(): label for p in paths} if label else None
+    report = add_to_index(list(paths), holder.index_dir, labels=labels, tags=tags, progress=False)
+    holder.reload()
+    return report
+
+
+def remove_clips(*, holder: IndexHolder, ids: Sequence[int]) -> list[int]:
+    """Remove clips by id (each must exist) and reload the bundle."""
+    with holder.use() as index:
+        for clip_id in ids:
+            index.bundle.clip(int(clip_id))
+    remove_from_index(list(ids), holder.index_dir)
+    holder.reload()
+    return list(ids)
+
+
+def report_dict(report: BuildReport) -> dict[str, Any]:
+    return report.as_dict()

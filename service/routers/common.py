@@ -1,0 +1,47 @@
+"""Pieces several routers share: documented error responses and filter query parameters."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import Query
+from pydantic import Field
+
+from schemas.api import ClipFilterIn, ErrorBody
+
+
+def errors(*codes: int) -> dict[int | str, dict[str, Any]]:
+    """OpenAPI ``responses`` entries for the given error statuses (plus auth and limits)."""
+    described = {
+        400: "Bad request",
+        401: "No API key, or an unknown or revoked one",
+        403: "The key lacks the scope this route needs",
+        404: "Not found",
+        409: "Conflict",
+        413: "Too large (body size, frames or joints)",
+        415: "Unsupported media type",
+        422: "Malformed input: the detail names the problem (file and line when it has them)",
+        429: "Rate limit exceeded; see Retry-After",
+        503: "Not ready (no index loaded, or the index is being written)",
+    }
+    wanted = sorted({400, 401, 403, 422, 429, *codes})
+    return {c: {"model": ErrorBody, "description": described[c]} for c in wanted}
+
+
+def filter_params(
+    label: Annotated[str | None, Query(max_length=200, description="Exact label")] = None,
+    tag: Annotated[
+        list[Annotated[str, Field(min_length=1, max_length=100)]] | None,
+        Query(max_length=20, description="Clips carrying all these tags"),
+    ] = None,
+    source_contains: Annotated[str | None, Query(max_length=500)] = None,
+    min_duration: Annotated[float | None, Query(ge=0, le=1e6, description="Seconds")] = None,
+    max_duration: Annotated[float | None, Query(ge=0, le=1e6, description="Seconds")] = None,
+) -> ClipFilterIn:
+    return ClipFilterIn(
+        label=label,
+        tags=tag,
+        source_contains=source_contains,
+        min_duration=min_duration,
+        max_duration=max_duration,
+    )

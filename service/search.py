@@ -1,0 +1,158 @@
+"""Search service functions, shared by the REST routes, the websocket stream and the tests."""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from indexer.catalog import ClipFilter
+from indexer.engine import DEFAULT_METHOD, METHODS, Method
+from indexer.library_index import Hit, LibraryIndex, load_clip
+from motion.clip import PointMotion
+from motion.errors import MotionFormatError
+from motion.formats.kinect_jsonl import frames_from_records
+from motion.limits import ReadLimits
+from motion.mapping import map_to_common
+from motion.normalise import NormalisedMotion, normalise
+from motion.pipeline import read_common
+from schemas.api import ClipFilterIn
+from service.errors import BadRequestError, NotFoundError
+
+
+def check_method(method: str | None) -> Method:
+    if method is None:
+        return DEFAULT_METHOD
+    if method not in METHODS:
+        raise BadRequestError(f"unknown method {method!r}; known: {', '.join(METHODS)}")
+    return method
+
+
+def clip_filter(filters: ClipFilterIn | None) -> ClipFilter | None:
+    if filters is None or not filters.model_dump(exclude_none=True):
+        return None
+    return ClipFilter(
+        label=filters.label,
+        tags=tuple(filters.tags) if filters.tags else None,
+        source_contains=filters.source_contains,
+        min_duration=filters.min_duration,
+        max_duration=filters.max_duration,
+    )
+
+
+def _reject_constant(token: str) -> float:
+    raise ValueError(f"{token} is not a JSON number")
+
+
+def parse_json(body: bytes, *, name: str) -> Any:
+    """Strict JSON: ``NaN`` and ``Infinity`` are refused, as the wire format says."""
+    try:
+        return json.loads(body, parse_constant=_reject_constant)
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise MotionFormatError(f"not valid JSON: {exc}", file=name) from exc
+
+
+def motion_from_upload(data: bytes, *, filename: str, limits: ReadLimits) -> NormalisedMotion:
+    """Read, map and normalise an uploaded BVH, TRC or Kinect file."""
+    if len(data) > limits.max_bytes:
+        raise BadRequestError(f"{filename}: larger than {limits.max_bytes} bytes")
+    common = read_common(data, name=filename, limits=limits)
+    return normalise(common, mode="clip")
+
+
+def motion_from_frames(
+    records: Sequence[dict[str, Any]], *, fps: float | None, limits: ReadLimits, name: str
+) -> NormalisedMotion:
+    """Normalise Kinect frame records (the ``schemas/`` wire format)."""
+    if len(records) > limits.max_frames:
+        raise BadRequestError(f"{len(records)} frames; the limit is {limits.max_frames}")
+    header: list[dict[str, Any]] = []
+    if fps is not None:
+        header = [{"format": "kinect-jsonl", "version": 1, "fps": fps}]
+    motion: PointMotion = frames_from_records([*header, *records], name=name, limits=limits)
+    return normalise(map_to_common(motion), mode="clip")
+
+
+def hits_out(hits: Sequence[Hit]) -> list[dict[str, Any]]:
+    return [{"rank": rank, **hit.as_dict()} for rank, hit in enumerate(hits, 1)]
+
+
+def run_search(
+    *,
+    index: LibraryIndex,
+    motion: NormalisedMotion,
+    k: int,
+    method: str | None = None,
+    filters: ClipFilter | None = None,
+    exclude: Sequence[int] = (),
+    query: dict[str, Any],
+    read_ms: float = 0.0,
+) -> dict[str, Any]:
+    """Search and shape the response body of :class:`schemas.api.SearchResponse`."""
+    chosen = check_method(method)
+    hits, timings = index.search(motion, k=k, method=chosen, filters=filters, exclude=exclude)
+    return {
+        "method": chosen,
+        "k": k,
+        "query": {**query, "frames": motion.n_frames, "fps": motion.fps},
+        "results": hits_out(hits),
+        "timings_ms": {"read_ms": read_ms, **timings},
+    }
+
+
+def search_upload(
+    *,
+    index: LibraryIndex,
+    data: bytes,
+    filename: str,
+    k: int,
+    method: str | None,
+    filters: ClipFilter | None,
+    limits: ReadLimits,
+) -> dict[str, Any]:
+    start = time.perf_counter()
+    motion = motion_from_upload(data, filename=filename, limits=limits)
+    read_ms = (time.perf_counter() - start) * 1e3
+    return run_search(
+        index=index,
+        motion=motion,
+        k=k,
+        method=method,
+        filters=filters,
+        query={"name": filename, "bytes": len(data)},
+        read_ms=read_ms,
+    )
+
+
+def search_similar(
+    *,
+    index: LibraryIndex,
+    clip_id: int,
+    k: int,
+    method: str | None,
+    filters: ClipFilter | None,
+) -> dict[str, Any]:
+    """Query by example: a library clip against the rest of the library."""
+    record = index.bundle.clip(clip_id)
+    start = time.perf_counter()
+    motion = load_clip_motion(record.source_path)
+    read_ms = (time.perf_counter() - start) * 1e3
+    return run_search(
+        index=index,
+        motion=motion,
+        k=k,
+        method=method,
+        filters=filters,
+        exclude=[clip_id],
+        query={"id": clip_id, "name": record.source_path},
+        read_ms=read_ms,
+    )
+
+
+def load_clip_motion(source_path: str) -> NormalisedMotion:
+    path = Path(source_path)
+    if not path.is_file():
+        raise NotFoundError(f"the clip's source file {source_path} is no longer on the server")
+    return load_clip(path).motion
