@@ -1,12 +1,13 @@
-# The two README commands: `make demo` (set up, then run the main job on generated sample
-# data) and `make test` (the self-contained tests). `make test-data` runs the real-data tier.
+# The two README commands: `make demo` (set up, build the sample library and its index, create
+# an API key and serve them) and `make test` (the self-contained tests). `make test-data` runs
+# the real-data tier.
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 SAMPLE := var/sample
 INDEX := var/index
 
-.PHONY: setup demo test test-data lint clean
+.PHONY: setup demo demo-library test test-data lint clean
 
 $(BIN)/mocap: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -16,7 +17,14 @@ $(BIN)/mocap: pyproject.toml
 
 setup: $(BIN)/mocap
 
-demo: setup
+demo: demo-library
+	@test -s var/demo-key || $(BIN)/mocap keys create --name demo --scope search \
+		--scope ingest --scope jobs --scope admin --token-file var/demo-key > /dev/null
+	@echo "API key (also in var/demo-key): $$(cat var/demo-key)"
+	@echo "serving http://127.0.0.1:8000 (Ctrl-C stops); try the curl search in the README"
+	$(BIN)/mocap serve --index $(INDEX) --port 8000
+
+demo-library: setup
 	$(BIN)/mocap sample-data $(SAMPLE) --clips-per-class 6 --seed 0
 	$(BIN)/mocap info $(SAMPLE)
 	$(BIN)/mocap plot $(SAMPLE)/walk_00.bvh --out $(SAMPLE)/walk_00.png

@@ -60,7 +60,8 @@ def perturb(motion: NormalisedMotion, rng: np.random.Generator) -> NormalisedMot
     )
 
 
-def _grow(index: LibraryIndex, target: Path, n_clips: int, seed: int, progress: bool) -> None:
+def grow_bundle(index: LibraryIndex, target: Path, n_clips: int, seed: int, progress: bool) -> None:
+    """Write a bundle of ``n_clips``: the index's clips, then perturbed copies of them."""
     rng = np.random.default_rng(seed)
     records = index.bundle.clips()
     sources = [load_clip(Path(r.source_path)).motion for r in records]
@@ -112,7 +113,7 @@ def bench_query(
         with LibraryIndex(index_dir) as source:
             paths = [Path(r.source_path) for r in source.bundle.clips()]
             start = time.perf_counter()
-            _grow(source, work / "index", n_clips, seed, progress)
+            grow_bundle(source, work / "index", n_clips, seed, progress)
             grow_s = time.perf_counter() - start
         rss_before = _rss_mb()
         library = LibraryIndex(work / "index")

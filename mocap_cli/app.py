@@ -32,6 +32,10 @@ app.add_typer(eval_app, name="eval")
 app.add_typer(bench_app, name="bench")
 app.add_typer(index_app, name="index")
 app.command("search")(search_command)
+from mocap_cli.worker import jobs_bench, worker_command  # noqa: E402
+
+app.command("worker")(worker_command)
+bench_app.command("jobs")(jobs_bench)
 app.command("serve")(serve)
 app.add_typer(keys_app, name="keys")
 console = Console()

@@ -49,3 +49,38 @@ def query(
 
     result = bench_query(index, n_clips=clips, n_queries=queries, candidates=candidates)
     sys.stdout.write(json.dumps(result, indent=2 if as_json else None) + "\n")
+
+
+@bench_app.command("server")
+def server(
+    clips: Annotated[int, typer.Option(min=10, max=200_000, help="Library size N")] = 3000,
+    requests: Annotated[int, typer.Option(min=10, help="Sequential search requests")] = 300,
+    clients: Annotated[int, typer.Option(min=1, max=500, help="Concurrent clients")] = 50,
+    duration: Annotated[float, typer.Option(min=1, help="Seconds of concurrent load")] = 60.0,
+    ws_seconds: Annotated[float, typer.Option(min=1, help="Seconds streamed at 30 fps")] = 20.0,
+    slow_seconds: Annotated[
+        float, typer.Option(min=0, help="Seconds of the slow-reader stream (0: skip)")
+    ] = 60.0,
+    correction_model: Annotated[
+        Path | None, typer.Option(help="Posture-correction model for the streams")
+    ] = None,
+    seed: Annotated[int, typer.Option(min=0)] = 0,
+) -> None:
+    """The server through a real uvicorn on loopback: search latency, load, stream costs."""
+    from rich.console import Console
+
+    from service.bench import bench_server
+
+    err = Console(stderr=True)
+    result = bench_server(
+        n_clips=clips,
+        requests=requests,
+        clients=clients,
+        duration_s=duration,
+        ws_seconds=ws_seconds,
+        slow_seconds=slow_seconds,
+        correction_model=correction_model,
+        seed=seed,
+        say=lambda text: err.print(f"[dim]{text}[/dim]"),
+    )
+    sys.stdout.write(json.dumps(result, indent=2) + "\n")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -9,6 +11,8 @@ from typing import Any
 
 from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
+from sqlalchemy.engine import Engine
+from starlette.concurrency import run_in_threadpool
 
 from schemas.api import FramesSearchRequest
 from service.api_keys import KeyVerifier
@@ -17,10 +21,12 @@ from service.errors import install_error_handlers
 from service.index_holder import IndexHolder
 from service.metrics import Metrics, MetricsMiddleware
 from service.rate_limit import RateLimiter
-from service.routers import clips, health, library, search, stream
+from service.routers import clips, health, jobs, library, search, stream
 from service.settings import Settings
 from service.state import AppState
-from worker.database import Base, make_engine
+from worker.database import make_engine
+from worker.jobs.runtime import start_jobs_runtime
+from worker.migrations import upgrade_database
 
 log = logging.getLogger("mocap.service")
 
@@ -32,10 +38,10 @@ API key in the `X-API-Key` header (`mocap keys create`). Errors have the body
 """
 
 
-def prepare_database(url: str) -> Any:
-    engine = make_engine(url)
-    Base.metadata.create_all(engine)
-    return engine
+def prepare_database(url: str) -> Engine:
+    """Bring the schema to the latest migration and return an engine."""
+    upgrade_database(url)
+    return make_engine(url)
 
 
 def _openapi(app: FastAPI) -> dict[str, Any]:
@@ -53,6 +59,20 @@ def _openapi(app: FastAPI) -> dict[str, Any]:
         components["FramesSearchRequest"] = extra
         app.openapi_schema = schema
     return app.openapi_schema
+
+
+async def _watch_index(holder: IndexHolder, interval_s: float) -> None:
+    """Reload the bundle when another process has swapped a new one into place."""
+    while True:
+        await asyncio.sleep(interval_s)
+        if holder.changed_on_disk():
+            try:
+                await run_in_threadpool(holder.reload)
+                log.info(
+                    "index reloaded from %s (generation %d)", holder.index_dir, holder.generation
+                )
+            except Exception as exc:
+                log.warning("index reload failed: %s", exc)
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -74,10 +94,32 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             verifier=KeyVerifier(engine),
             limiter=RateLimiter(settings.rate_limit_per_minute, settings.rate_limit_burst),
         )
+        if settings.correction_model is not None:
+            from worker.correction.model import CorrectionModel
+
+            state.extras["corrector_factory"] = CorrectionModel.load(
+                settings.correction_model
+            ).corrector
+        runtime = start_jobs_runtime(
+            database_url=settings.database_url,
+            data_dir=settings.data_dir,
+            index_dir=settings.index_dir,
+            broker_url=settings.broker_url,
+            local_worker=settings.local_worker,
+            namespace=settings.broker_namespace,
+            queue_name=settings.jobs_queue,
+        )
+        state.extras["enqueuer"] = runtime.enqueuer
+        state.extras["jobs_mode"] = runtime.mode
         app.state.mocap = state
+        watcher = asyncio.create_task(_watch_index(holder, settings.index_reload_s))
         try:
             yield
         finally:
+            watcher.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await watcher
+            await run_in_threadpool(runtime.close)
             holder.close()
             engine.dispose()
 
@@ -89,7 +131,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lifespan=lifespan,
     )
     install_error_handlers(app)
-    for router in (health.router, search.router, clips.router, library.router, stream.router):
+    for router in (
+        health.router,
+        search.router,
+        clips.router,
+        library.router,
+        jobs.router,
+        stream.router,
+    ):
         app.include_router(router)
     app.add_middleware(MetricsMiddleware, metrics=metrics)
     app.add_middleware(BodySizeLimitMiddleware, max_bytes=settings.max_upload_bytes + 64 * 1024)

@@ -16,6 +16,7 @@ from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from motion.errors import MotionError
+from worker.jobs.errors import JobError
 
 log = logging.getLogger("mocap.service")
 
@@ -93,6 +94,10 @@ STATUS_BY_KIND: dict[str, int] = {
     "InvalidJobParameters": 422,
     "JobNotFinished": 409,
     "IdempotencyConflict": 409,
+    "JobResultUnavailable": 410,
+    "JobNotCancellable": 409,
+    "BatchTooLarge": 413,
+    "InvalidCursor": 422,
 }
 
 
@@ -150,6 +155,7 @@ def install_error_handlers(app: FastAPI) -> None:
 
     app.add_exception_handler(ServiceError, domain_error)
     app.add_exception_handler(MotionError, domain_error)
+    app.add_exception_handler(JobError, domain_error)
     app.add_exception_handler(RequestValidationError, validation_error)
     app.add_exception_handler(StarletteHTTPException, http_error)
     app.add_exception_handler(Exception, domain_error)

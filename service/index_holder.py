@@ -7,6 +7,7 @@ last request that borrowed it gives it back, so no request ever sees a closed or
 
 from __future__ import annotations
 
+import os
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -41,6 +42,7 @@ class IndexHolder:
         self._current: _Loaded | None = None
         self._generation = 0
         self.last_error: str | None = None
+        self._loaded_signature: tuple[int, int] | None = None
 
     @property
     def loaded(self) -> bool:
@@ -50,15 +52,31 @@ class IndexHolder:
     def generation(self) -> int:
         return self._generation
 
+    def _signature(self) -> tuple[int, int] | None:
+        """Identity of the bundle on disk: a swap replaces the directory, so its inode changes."""
+        try:
+            st = os.stat(self.index_dir)
+            manifest = os.stat(self.index_dir / "manifest.json")
+        except OSError:
+            return None
+        return st.st_ino, manifest.st_mtime_ns
+
+    def changed_on_disk(self) -> bool:
+        """Whether the bundle on disk is not the one loaded (or one appeared)."""
+        signature = self._signature()
+        return signature is not None and signature != self._loaded_signature
+
     def reload(self) -> int:
         """Open the bundle again and swap it in; returns the new generation."""
         with self._reload_lock:
+            signature = self._signature()
             try:
                 fresh = LibraryIndex(self.index_dir)
             except Exception as exc:
                 self.last_error = str(exc)
                 raise
             self.last_error = None
+            self._loaded_signature = signature
             close_now = False
             with self._lock:
                 self._generation += 1

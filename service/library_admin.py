@@ -41,10 +41,11 @@ def safe_name(filename: str) -> str:
     return cleaned[:120]
 
 
-def store_upload(upload: Upload, *, data_dir: Path) -> Path:
-    """Write an upload under its content hash (atomically); returns its path."""
+def store_upload(upload: Upload, *, data_dir: Path, folder: Path | None = None) -> Path:
+    """Write an upload under its content hash (atomically) in ``folder`` (default: the
+    library's uploads, ``<data_dir>/library``); returns its path."""
     digest = hashlib.sha256(upload.data).hexdigest()
-    folder = data_dir / "library" / digest
+    folder = (folder if folder is not None else data_dir / "library") / digest
     folder.mkdir(parents=True, exist_ok=True)
     target = folder / safe_name(upload.filename)
     if not target.exists():

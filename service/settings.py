@@ -19,7 +19,10 @@ class Settings(BaseSettings):
     database_url: str = Field("sqlite:///var/mocap.db", description="API keys and jobs")
     data_dir: Path = Field(Path("var/data"), description="Uploaded clips and job results")
     broker_url: str | None = Field(None, description="redis://… for Dramatiq; unset: local worker")
+    broker_namespace: str = Field("mocap", description="Redis key prefix of the Dramatiq broker")
+    jobs_queue: str = Field("mocap-jobs", description="Dramatiq queue name")
     local_worker: bool = Field(True, description="Start the embedded worker with the server")
+    index_reload_s: float = Field(2.0, gt=0, description="How often to look for a new bundle")
     correction_model: Path | None = Field(None, description="Posture-correction model for streams")
 
     max_upload_bytes: int = Field(16 * 1024 * 1024, ge=1024)

@@ -91,7 +91,21 @@ class StreamSession:
             return self._settings(message), None
         if kind == "hello":
             return self._hello(message), None
+        if kind == "stats":
+            return [self.stats()], None
         return [_error("BadMessage", f"unknown message type {kind!r:.40}")], None
+
+    def stats(self) -> Message:
+        """Frames seen and the server time per frame (recent frames), in milliseconds."""
+        times = np.asarray(self.frame_seconds[-2048:], dtype=np.float64) * 1e3
+        return {
+            "type": "stats",
+            "frames": self.frames,
+            "capturing": self.capturing,
+            "frame_ms_p50": float(np.percentile(times, 50)) if times.size else None,
+            "frame_ms_p99": float(np.percentile(times, 99)) if times.size else None,
+            "frame_ms_max": float(times.max()) if times.size else None,
+        }
 
     def _hello(self, message: Message) -> list[Message]:
         fps = message.get("fps")

@@ -33,6 +33,7 @@ class LiveServer:
     keys: dict[str, str] = field(default_factory=dict)
     server: uvicorn.Server | None = None
     app: Any = None
+    thread: threading.Thread | None = None
 
     def headers(self, scope: str = "all") -> dict[str, str]:
         return {"X-API-Key": self.keys[scope]}
@@ -94,15 +95,15 @@ def start_server(settings: Settings, library: Path, **config: Any) -> LiveServer
         keys=keys,
         server=server,
         app=app,
+        thread=thread,
     )
 
 
 def stop_server(live: LiveServer) -> None:
     assert live.server is not None
     live.server.should_exit = True
-    deadline = time.monotonic() + 10
-    while live.server.started and time.monotonic() < deadline:
-        time.sleep(0.05)
+    if live.thread is not None:
+        live.thread.join(timeout=15)
 
 
 def make_settings(root: Path, index: Path, **overrides: Any) -> Settings:
