@@ -21,8 +21,9 @@ services:
       - "8000:8000"
     volumes:
       - data:/srv/mocap/data
-      # Read-only: the API only reads the bundle; index-add jobs on the workers write it.
-      - library:/srv/mocap/library:ro
+      # Read-write: the API reloads the bundle when it changes, and its admin routes
+      # (POST/DELETE /v1/clips) write it under the bundle's flock, like index-add jobs.
+      - library:/srv/mocap/library
     depends_on:
       postgres:
         condition: service_healthy

@@ -92,7 +92,7 @@ def test_compose_services_volumes_and_configuration(compose: dict[str, Any]) -> 
     assert set(compose["volumes"]) >= {"data", "library"}
     api, worker = services["api"], services["worker"]
     assert "data:/srv/mocap/data" in api["volumes"]
-    assert "library:/srv/mocap/library:ro" in api["volumes"]
+    assert "library:/srv/mocap/library" in api["volumes"]
     assert "library:/srv/mocap/library" in worker["volumes"]
     assert worker["deploy"]["replicas"] >= 2
     for name in ("api", "worker"):
