@@ -36,6 +36,8 @@ from motion.pipeline import read_normalised
 from motion.sample_data import generate_library
 from service.api_keys import create_key
 from service.app import prepare_database
+from service.search import search_upload
+from service.settings import Settings
 
 Progress = Callable[[str], None]
 
@@ -131,15 +133,25 @@ class _Server:
             self.process.kill()
 
 
-def _baseline(index: Path, queries: list[Path], rounds: int) -> dict[str, float]:
+def _baseline(index: Path, bodies: list[tuple[str, bytes]], rounds: int) -> dict[str, float]:
+    """What the server does for one upload, called directly: read, normalise, search."""
     times = []
+    limits = Settings().read_limits()
     with LibraryIndex(index) as library:
-        library.search(load_clip(queries[0]).motion, k=20)
-        for i in range(rounds):
-            path = queries[i % len(queries)]
+        for i in range(rounds + 5):
+            name, data = bodies[i % len(bodies)]
             start = time.perf_counter()
-            library.search(load_clip(path).motion, k=20)
-            times.append((time.perf_counter() - start) * 1e3)
+            search_upload(
+                index=library,
+                data=data,
+                filename=name,
+                k=20,
+                method=None,
+                filters=None,
+                limits=limits,
+            )
+            if i >= 5:
+                times.append((time.perf_counter() - start) * 1e3)
     return _percentiles(times)
 
 
@@ -302,12 +314,13 @@ def bench_server(
         records = kinect_records(work / "lib" / "walk_00.bvh")
         report: dict[str, Any] = {
             "machine": {"cores": os.cpu_count()},
+            "load_average_at_start": [round(x, 2) for x in os.getloadavg()],
             "library_clips": n_clips,
             "query_files": len(queries),
             "query_seconds_median": round(float(np.median(durations)), 2),
         }
         say("baseline: read + search in process")
-        report["in_process"] = _baseline(work / "index", queries, requests)
+        report["in_process"] = _baseline(work / "index", bodies, requests)
         server = _Server(work, work / "index", correction_model)
         try:
             say("POST /v1/search, one at a time")

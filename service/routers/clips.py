@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import tempfile
 import threading
 from pathlib import Path
@@ -124,14 +125,17 @@ def get_motion(
     )
 
 
-def _filmstrip(record: ClipRecord, panels: int) -> bytes:
-    motion = search_service.load_clip_motion(str(_source(record)))
+@functools.lru_cache(maxsize=64)
+def _filmstrip_png(source: str, content_hash: str, label: str, clip_id: int, panels: int) -> bytes:
+    """Rendered once per clip content and panel count (rendering takes a second or more)."""
+    del content_hash  # part of the cache key: a changed file is a new entry
+    motion = search_service.load_clip_motion(source)
     with tempfile.TemporaryDirectory() as tmp, _plot_lock:
         out = plot_filmstrip(
             motion.positions,
             Path(tmp) / "filmstrip.png",
             fps=motion.fps,
-            title=f"clip {record.id} {record.label or ''}".strip(),
+            title=f"clip {clip_id} {label}".strip(),
             n_panels=panels,
         )
         return out.read_bytes()
@@ -150,10 +154,13 @@ async def get_filmstrip(
     clip_id: ClipId,
     index: IndexDep,
     _key: SearchKey,
-    panels: Annotated[int, Query(ge=1, le=32)] = 8,
+    panels: Annotated[int, Query(ge=1, le=16)] = 8,
 ) -> Response:
     record = index.bundle.clip(clip_id)
-    png = await run_in_threadpool(_filmstrip, record, panels)
+    source = str(_source(record))
+    png = await run_in_threadpool(
+        _filmstrip_png, source, record.content_hash, record.label or "", record.id, panels
+    )
     return Response(png, media_type="image/png")
 
 

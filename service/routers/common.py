@@ -4,10 +4,14 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import Query
+from fastapi import Query, Request
 from pydantic import Field
+from starlette.datastructures import UploadFile
 
 from schemas.api import ClipFilterIn, ErrorBody
+from service.errors import BadRequestError, UnsupportedMediaTypeError
+from service.library_admin import Upload, safe_name
+from service.settings import Settings
 
 
 def errors(*codes: int) -> dict[int | str, dict[str, Any]]:
@@ -45,3 +49,50 @@ def filter_params(
         min_duration=min_duration,
         max_duration=max_duration,
     )
+
+
+def files_body(description: str) -> dict[str, Any]:
+    """OpenAPI ``openapi_extra`` for a multipart body of motion files in parts named ``files``."""
+    return {
+        "requestBody": {
+            "required": True,
+            "content": {
+                "multipart/form-data": {
+                    "schema": {
+                        "type": "object",
+                        "required": ["files"],
+                        "properties": {
+                            "files": {
+                                "type": "array",
+                                "items": {"type": "string", "format": "binary"},
+                                "description": description,
+                            }
+                        },
+                    }
+                }
+            },
+        }
+    }
+
+
+async def read_uploads(request: Request, settings: Settings) -> list[Upload]:
+    """The parts named ``files`` of a multipart body, their names checked before any is stored."""
+    content_type = request.headers.get("content-type", "").split(";")[0].strip().lower()
+    if content_type != "multipart/form-data":
+        raise UnsupportedMediaTypeError("send the files as multipart/form-data parts named 'files'")
+    form = await request.form(
+        max_files=settings.max_upload_files, max_fields=4, max_part_size=settings.max_upload_bytes
+    )
+    try:
+        uploads = [
+            Upload(part.filename or "upload.bvh", await part.read())
+            for part in form.getlist("files")
+            if isinstance(part, UploadFile)
+        ]
+    finally:
+        await form.close()
+    if not uploads:
+        raise BadRequestError("no file parts named 'files' in the body")
+    for upload in uploads:
+        safe_name(upload.filename)
+    return uploads

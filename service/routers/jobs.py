@@ -15,18 +15,15 @@ from fastapi import Path as PathParam
 from fastapi.responses import FileResponse, JSONResponse
 from pydantic import BaseModel, ConfigDict, Field
 from starlette.concurrency import run_in_threadpool
-from starlette.datastructures import UploadFile
 
 from service import library_admin
 from service.api_keys import ApiKey
 from service.deps import JobsKey, StateDep
 from service.errors import (
-    BadRequestError,
     ForbiddenError,
     NotFoundError,
-    UnsupportedMediaTypeError,
 )
-from service.routers.common import errors
+from service.routers.common import errors, files_body, read_uploads
 from worker.jobs import (
     JobFilter,
     JobInfo,
@@ -218,51 +215,17 @@ def result(
     )
 
 
-UPLOAD_BODY: dict[str, Any] = {
-    "requestBody": {
-        "required": True,
-        "content": {
-            "multipart/form-data": {
-                "schema": {
-                    "type": "object",
-                    "required": ["files"],
-                    "properties": {
-                        "files": {"type": "array", "items": {"type": "string", "format": "binary"}}
-                    },
-                }
-            }
-        },
-    }
-}
-
-
 @router.post(
     "/uploads",
     response_model=UploadsStored,
     status_code=201,
     responses=errors(400, 413, 415),
-    openapi_extra=UPLOAD_BODY,
+    openapi_extra=files_body("Motion files for jobs"),
     summary="Store motion files for jobs to use (name them in a job's `uploads`)",
 )
 async def upload(request: Request, state: StateDep, _key: JobsKey) -> UploadsStored:
-    content_type = request.headers.get("content-type", "").split(";")[0].strip().lower()
-    if content_type != "multipart/form-data":
-        raise UnsupportedMediaTypeError("send the files as multipart/form-data parts named 'files'")
     settings = state.settings
-    form = await request.form(
-        max_files=settings.max_upload_files, max_fields=4, max_part_size=settings.max_upload_bytes
-    )
-    try:
-        items = []
-        for part in form.getlist("files"):
-            if isinstance(part, UploadFile):
-                items.append(library_admin.Upload(part.filename or "upload.bvh", await part.read()))
-    finally:
-        await form.close()
-    if not items:
-        raise BadRequestError("no file parts named 'files' in the body")
-    for item in items:
-        library_admin.safe_name(item.filename)
+    items = await read_uploads(request, settings)
     root = uploads_dir(settings.data_dir)
 
     def store() -> list[str]:

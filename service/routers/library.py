@@ -7,37 +7,14 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Query, Request
 from pydantic import Field
 from starlette.concurrency import run_in_threadpool
-from starlette.datastructures import UploadFile
 
 from schemas.api import AddClipsResponse, IndexInfo, RemoveClipsRequest, RemoveClipsResponse
 from service import library_admin
 from service.deps import AdminKey, HolderDep, IngestKey, SearchKey, SettingsDep, StateDep
-from service.errors import BadRequestError, UnsupportedMediaTypeError
 from service.routers.clips import ClipId, clip_out
-from service.routers.common import errors
+from service.routers.common import errors, files_body, read_uploads
 
 router = APIRouter(prefix="/v1", tags=["library"])
-
-ADD_BODY: dict[str, Any] = {
-    "requestBody": {
-        "required": True,
-        "content": {
-            "multipart/form-data": {
-                "schema": {
-                    "type": "object",
-                    "required": ["files"],
-                    "properties": {
-                        "files": {
-                            "type": "array",
-                            "items": {"type": "string", "format": "binary"},
-                            "description": "BVH, TRC or Kinect JSON-lines files",
-                        }
-                    },
-                }
-            }
-        },
-    }
-}
 
 
 @router.post(
@@ -45,7 +22,7 @@ ADD_BODY: dict[str, Any] = {
     response_model=AddClipsResponse,
     status_code=201,
     responses=errors(400, 409, 413, 415, 503),
-    openapi_extra=ADD_BODY,
+    openapi_extra=files_body("BVH, TRC or Kinect JSON-lines files"),
     summary="Add clips to the library (scope ingest)",
 )
 async def add_clips(
@@ -58,25 +35,7 @@ async def add_clips(
         list[Annotated[str, Field(min_length=1, max_length=100)]] | None, Query(max_length=20)
     ] = None,
 ) -> AddClipsResponse:
-    content_type = request.headers.get("content-type", "").split(";")[0].strip().lower()
-    if content_type != "multipart/form-data":
-        raise UnsupportedMediaTypeError("send the clips as multipart/form-data parts named 'files'")
-    form = await request.form(
-        max_files=settings.max_upload_files, max_fields=4, max_part_size=settings.max_upload_bytes
-    )
-    try:
-        uploads = []
-        for part in form.getlist("files"):
-            if isinstance(part, UploadFile):
-                uploads.append(
-                    library_admin.Upload(part.filename or "upload.bvh", await part.read())
-                )
-    finally:
-        await form.close()
-    if not uploads:
-        raise BadRequestError("no file parts named 'files' in the body")
-    for upload in uploads:
-        library_admin.safe_name(upload.filename)  # refuse bad names before storing any file
+    uploads = await read_uploads(request, settings)
 
     def work() -> AddClipsResponse:
         with state.ingest_lock:

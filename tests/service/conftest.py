@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+import os
 import shutil
+import signal
 import socket
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -119,17 +124,27 @@ def make_settings(root: Path, index: Path, **overrides: Any) -> Settings:
     return Settings(**values)
 
 
+@contextmanager
+def serving(
+    sample_library: tuple[Path, Path], root: Path, **overrides: Any
+) -> Iterator[LiveServer]:
+    """A server over its own copy of the sample index in ``root``, with settings overridden."""
+    lib, index = sample_library
+    shutil.copytree(index, root / "index")
+    server = start_server(make_settings(root, root / "index", **overrides), lib)
+    try:
+        yield server
+    finally:
+        stop_server(server)
+
+
 @pytest.fixture(scope="module")
 def live(
     sample_library: tuple[Path, Path], tmp_path_factory: pytest.TempPathFactory
 ) -> Iterator[LiveServer]:
     """A server over its own copy of the sample index (tests may add and remove clips)."""
-    lib, index = sample_library
-    root = Path(tmp_path_factory.mktemp("server"))
-    shutil.copytree(index, root / "index")
-    server = start_server(make_settings(root, root / "index"), lib)
-    yield server
-    stop_server(server)
+    with serving(sample_library, Path(tmp_path_factory.mktemp("server"))) as server:
+        yield server
 
 
 def kinect_records(path: Path, *, offset_s: float = 0.0) -> list[dict[str, Any]]:
@@ -145,3 +160,68 @@ def kinect_records(path: Path, *, offset_s: float = 0.0) -> list[dict[str, Any]]
         }
         for i, frame in enumerate(metres)
     ]
+
+
+TERMINAL = {"succeeded", "failed", "dead", "cancelled"}
+
+
+class ServerProcess:
+    def __init__(self, root: Path, index: Path, env: dict[str, str]) -> None:
+        self.root = root
+        self.index = index
+        self.env = {**os.environ, **env}
+        self.port = free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        engine = prepare_database(self.env["MOCAP_DATABASE_URL"])
+        self.key = create_key(engine=engine, name="t", scopes=["search", "jobs", "admin"])[1]
+        engine.dispose()
+        self.proc: subprocess.Popen[bytes] | None = None
+
+    def start(self) -> None:
+        cmd = [sys.executable, "-m", "mocap_cli", "serve", "--index", str(self.index)]
+        cmd += ["--port", str(self.port), "--log-level", "warning"]
+        self.proc = subprocess.Popen(cmd, env=self.env, cwd=self.root)
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                if httpx.get(f"{self.url}/healthz", timeout=1).status_code == 200:
+                    return
+            except httpx.TransportError:
+                pass
+            assert self.proc.poll() is None and time.monotonic() < deadline, "server did not start"
+            time.sleep(0.2)
+
+    def stop(self, sig: int = signal.SIGTERM) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.send_signal(sig)
+            try:
+                self.proc.wait(30)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5)
+
+    def client(self) -> httpx.Client:
+        return httpx.Client(base_url=self.url, headers={"X-API-Key": self.key}, timeout=30)
+
+
+def wait_for_jobs(
+    client: httpx.Client, ids: list[str], timeout: float = 120
+) -> list[dict[str, Any]]:
+    deadline = time.monotonic() + timeout
+    while True:
+        jobs = [client.get(f"/v1/jobs/{i}").json() for i in ids]
+        if all(j["status"] in TERMINAL for j in jobs):
+            return jobs
+        assert time.monotonic() < deadline, jobs
+        time.sleep(0.3)
+
+
+def process_env(root: Path, **extra: str) -> dict[str, str]:
+    return {
+        "MOCAP_DATABASE_URL": f"sqlite:///{root / 'mocap.db'}",
+        "MOCAP_DATA_DIR": str(root / "data"),
+        "MOCAP_INDEX_DIR": str(root / "index"),
+        "MOCAP_RATE_LIMIT_PER_MINUTE": "100000",
+        "MOCAP_INDEX_RELOAD_S": "0.5",
+        **extra,
+    }

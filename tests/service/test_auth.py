@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import asyncio
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -16,7 +15,7 @@ from websockets.exceptions import ConnectionClosed
 from service.api_keys import KeyVerifier, create_key, list_keys, revoke_key
 from service.app import prepare_database
 from service.errors import BadRequestError, UnauthorisedError
-from tests.service.conftest import LiveServer, make_settings, start_server, stop_server
+from tests.service.conftest import LiveServer, serving
 
 
 def test_health_needs_no_key_but_everything_else_does(live: LiveServer) -> None:
@@ -124,18 +123,12 @@ def test_keys_cli(tmp_path: Path) -> None:
 
 
 def test_rate_limit_per_key_is_429(sample_library: tuple[Path, Path], tmp_path: Path) -> None:
-    lib, index = sample_library
-    shutil.copytree(index, tmp_path / "index")
-    settings = make_settings(
-        tmp_path, tmp_path / "index", rate_limit_per_minute=60.0, rate_limit_burst=3
-    )
-    server = start_server(settings, lib)
-    try:
-        with server.client("search") as client:
-            codes = [client.get("/v1/clips", params={"limit": 1}).status_code for _ in range(5)]
-            limited = client.get("/v1/clips")
-    finally:
-        stop_server(server)
+    with (
+        serving(sample_library, tmp_path, rate_limit_per_minute=60.0, rate_limit_burst=3) as server,
+        server.client("search") as client,
+    ):
+        codes = [client.get("/v1/clips", params={"limit": 1}).status_code for _ in range(5)]
+        limited = client.get("/v1/clips")
     assert codes[:3] == [200, 200, 200] and codes[3:] == [429, 429]
     assert limited.json()["error"] == "RateLimited"
     assert int(limited.headers["Retry-After"]) >= 1

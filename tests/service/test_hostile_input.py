@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import shutil
 import socket
 from collections.abc import Iterator
 from pathlib import Path
@@ -10,7 +9,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from tests.service.conftest import LiveServer, make_settings, start_server, stop_server
+from tests.service.conftest import LiveServer, serving
 
 LIMIT = 256 * 1024
 
@@ -20,14 +19,9 @@ def small(
     sample_library: tuple[Path, Path], tmp_path_factory: pytest.TempPathFactory
 ) -> Iterator[LiveServer]:
     """A server with a 256 KiB upload limit and at most 2,000 frames per query."""
-    lib, index = sample_library
     root = Path(tmp_path_factory.mktemp("hostile"))
-    shutil.copytree(index, root / "index")
-    server = start_server(
-        make_settings(root, root / "index", max_upload_bytes=LIMIT, max_query_frames=2000), lib
-    )
-    yield server
-    stop_server(server)
+    with serving(sample_library, root, max_upload_bytes=LIMIT, max_query_frames=2000) as server:
+        yield server
 
 
 def _multipart(name: str, data: bytes, boundary: str = "XyZ") -> bytes:

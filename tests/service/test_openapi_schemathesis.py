@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
-from tests.service.conftest import make_settings, start_server, stop_server
+from tests.service.conftest import serving
 
 CHECKS = (
     "not_a_server_error,status_code_conformance,content_type_conformance,"
@@ -21,11 +20,7 @@ CHECKS = (
 def test_schemathesis_finds_no_server_error_and_no_schema_mismatch(
     sample_library: tuple[Path, Path], tmp_path: Path
 ) -> None:
-    lib, index = sample_library
-    shutil.copytree(index, tmp_path / "index")
-    settings = make_settings(tmp_path, tmp_path / "index", max_upload_bytes=1024 * 1024)
-    server = start_server(settings, lib)
-    try:
+    with serving(sample_library, tmp_path, max_upload_bytes=1024 * 1024) as server:
         run = subprocess.run(
             [
                 sys.executable,
@@ -39,8 +34,12 @@ def test_schemathesis_finds_no_server_error_and_no_schema_mismatch(
                 CHECKS,
                 "--max-examples",
                 "25",
+                # One worker: on CPython 3.11, hypothesis's ast.parse in two threads at once
+                # can fail with "AST constructor recursion depth mismatch".
                 "-w",
-                "2",
+                "1",
+                "--request-timeout",
+                "60",
                 "--seed",
                 "20261212",
                 "--exclude-path",
@@ -51,7 +50,5 @@ def test_schemathesis_finds_no_server_error_and_no_schema_mismatch(
             timeout=900,
             cwd=tmp_path,
         )
-    finally:
-        stop_server(server)
     assert run.returncode == 0, run.stdout[-6000:] + run.stderr[-2000:]
     assert "passed" in run.stdout

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import secrets
 import signal
 import subprocess
@@ -13,17 +12,13 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import httpx
 import pytest
 
-from service.api_keys import create_key
-from service.app import prepare_database
-from tests.service.conftest import LiveServer, free_port
+from tests.service.conftest import LiveServer, ServerProcess, process_env, wait_for_jobs
 from worker.jobs.bench import delete_redis_namespace, temporary_pg_database
 
 PG_ADMIN_URL = "postgresql+psycopg://postgres@127.0.0.1:5432/postgres"
 REDIS_URL = "redis://127.0.0.1:6379/0"
-TERMINAL = {"succeeded", "failed", "dead", "cancelled"}
 
 
 def test_scopes_kinds_parameters_and_idempotency(live: LiveServer) -> None:
@@ -72,69 +67,6 @@ def test_batch_list_cancel_and_unfinished_result(live: LiveServer) -> None:
         assert admin.get(f"/v1/jobs/{ids[1]}").status_code == 403
 
 
-# --- real server processes with their workers ------------------------------------------------
-
-
-class ServerProcess:
-    def __init__(self, root: Path, index: Path, env: dict[str, str]) -> None:
-        self.root = root
-        self.index = index
-        self.env = {**os.environ, **env}
-        self.port = free_port()
-        self.url = f"http://127.0.0.1:{self.port}"
-        engine = prepare_database(self.env["MOCAP_DATABASE_URL"])
-        self.key = create_key(engine=engine, name="t", scopes=["search", "jobs", "admin"])[1]
-        engine.dispose()
-        self.proc: subprocess.Popen[bytes] | None = None
-
-    def start(self) -> None:
-        cmd = [sys.executable, "-m", "mocap_cli", "serve", "--index", str(self.index)]
-        cmd += ["--port", str(self.port), "--log-level", "warning"]
-        self.proc = subprocess.Popen(cmd, env=self.env, cwd=self.root)
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                if httpx.get(f"{self.url}/healthz", timeout=1).status_code == 200:
-                    return
-            except httpx.TransportError:
-                pass
-            assert self.proc.poll() is None and time.monotonic() < deadline, "server did not start"
-            time.sleep(0.2)
-
-    def stop(self, sig: int = signal.SIGTERM) -> None:
-        if self.proc is not None and self.proc.poll() is None:
-            self.proc.send_signal(sig)
-            try:
-                self.proc.wait(30)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(5)
-
-    def client(self) -> httpx.Client:
-        return httpx.Client(base_url=self.url, headers={"X-API-Key": self.key}, timeout=30)
-
-
-def wait_for(client: httpx.Client, ids: list[str], timeout: float = 120) -> list[dict[str, Any]]:
-    deadline = time.monotonic() + timeout
-    while True:
-        jobs = [client.get(f"/v1/jobs/{i}").json() for i in ids]
-        if all(j["status"] in TERMINAL for j in jobs):
-            return jobs
-        assert time.monotonic() < deadline, jobs
-        time.sleep(0.3)
-
-
-def _env(root: Path, **extra: str) -> dict[str, str]:
-    return {
-        "MOCAP_DATABASE_URL": f"sqlite:///{root / 'mocap.db'}",
-        "MOCAP_DATA_DIR": str(root / "data"),
-        "MOCAP_INDEX_DIR": str(root / "index"),
-        "MOCAP_RATE_LIMIT_PER_MINUTE": "100000",
-        "MOCAP_INDEX_RELOAD_S": "0.5",
-        **extra,
-    }
-
-
 @pytest.fixture
 def copy_index(sample_library: tuple[Path, Path], tmp_path: Path) -> Iterator[Path]:
     import shutil
@@ -146,7 +78,7 @@ def copy_index(sample_library: tuple[Path, Path], tmp_path: Path) -> Iterator[Pa
 @pytest.mark.slow
 def test_api_restart_with_jobs_queued_and_running_loses_none(copy_index: Path) -> None:
     root = copy_index
-    server = ServerProcess(root, root / "index", _env(root))
+    server = ServerProcess(root, root / "index", process_env(root))
     server.start()
     try:
         with server.client() as client:
@@ -163,7 +95,7 @@ def test_api_restart_with_jobs_queued_and_running_loses_none(copy_index: Path) -
         server.stop(signal.SIGTERM)
         server.start()
         with server.client() as client:
-            jobs = wait_for(client, ids)
+            jobs = wait_for_jobs(client, ids)
             results = [json.loads(client.get(f"/v1/jobs/{i}/result").content) for i in ids]
     finally:
         server.stop()
@@ -184,7 +116,7 @@ def _index_add_through_api(server: ServerProcess, files: list[Path]) -> dict[str
             json={"uploads": uploads, "tags": ["via-job"]},
             headers={"Idempotency-Key": "add-1"},
         ).json()["job"]
-        (done,) = wait_for(client, [job["id"]])
+        (done,) = wait_for_jobs(client, [job["id"]])
         assert done["status"] == "succeeded", done
         report = json.loads(client.get(f"/v1/jobs/{job['id']}/result").content)
         deadline = time.monotonic() + 20
@@ -212,7 +144,7 @@ def test_index_add_gives_the_same_result_embedded_and_on_dramatiq(
     files = [new / "kick_00.bvh", new / "wave_00.bvh"]
 
     embedded_root = copy_index
-    embedded = ServerProcess(embedded_root, embedded_root / "index", _env(embedded_root))
+    embedded = ServerProcess(embedded_root, embedded_root / "index", process_env(embedded_root))
     embedded.start()
     try:
         first = _index_add_through_api(embedded, files)
@@ -225,7 +157,7 @@ def test_index_add_gives_the_same_result_embedded_and_on_dramatiq(
     shutil.copytree(sample_library[1], scaled / "index")
     pg_url, drop = temporary_pg_database(PG_ADMIN_URL, "mocap_test_api_")
     namespace = f"mocap-test-{secrets.token_hex(4)}"
-    env = _env(
+    env = process_env(
         scaled,
         MOCAP_DATABASE_URL=pg_url,
         MOCAP_BROKER_URL=REDIS_URL,

@@ -44,8 +44,8 @@ def test_added_clips_are_found_and_removed_ones_are_not(live: LiveServer, tmp_pa
         found = _search(client, new_clip, k=1)
         assert found["results"][0]["id"] in new_ids  # type: ignore[index]
 
-        with new_clip.open("rb") as again:
-            dup = client.post("/v1/clips", files=[("files", ("copy.bvh", again))]).json()
+        with new_clip.open("rb") as copy:
+            dup = client.post("/v1/clips", files=[("files", ("copy.bvh", copy))]).json()
         assert dup["added"] == [] and dup["duplicates"][0]["existing_id"] in new_ids
 
         removed = client.post("/v1/clips/remove", json={"ids": new_ids[1:]})

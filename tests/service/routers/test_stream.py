@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import asyncio
 import json
-import shutil
 import socket
 from collections.abc import Iterator
 from pathlib import Path
@@ -21,13 +20,7 @@ from websockets.protocol import State
 from websockets.uri import parse_uri
 
 from motion.gestures import synthesise_clap
-from tests.service.conftest import (
-    LiveServer,
-    kinect_records,
-    make_settings,
-    start_server,
-    stop_server,
-)
+from tests.service.conftest import LiveServer, kinect_records, serving
 
 
 def clap_records(pose: list[list[float]], start: float, fps: float = 30.0) -> list[dict[str, Any]]:
@@ -161,14 +154,9 @@ def tight(
     sample_library: tuple[Path, Path], tmp_path_factory: pytest.TempPathFactory
 ) -> Iterator[LiveServer]:
     """A server with a tiny frame queue and at most two streams."""
-    lib, index = sample_library
     root = Path(tmp_path_factory.mktemp("tight"))
-    shutil.copytree(index, root / "index")
-    server = start_server(
-        make_settings(root, root / "index", ws_queue_frames=8, ws_max_connections=2), lib
-    )
-    yield server
-    stop_server(server)
+    with serving(sample_library, root, ws_queue_frames=8, ws_max_connections=2) as server:
+        yield server
 
 
 def _flood(live: LiveServer, texts: list[str]) -> list[Any]:
