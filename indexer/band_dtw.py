@@ -22,7 +22,7 @@ AnyFloats = NDArray[np.floating[Any]]
 _INF = 1e300
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, fastmath=True)
 def _band_dtw(
     a: FloatArray, b: FloatArray, window: int, squared: bool
 ) -> float:  # pragma: no cover - jitted

@@ -118,7 +118,9 @@ def bench_query(
         rss_before = _rss_mb()
         library = LibraryIndex(work / "index")
         if candidates is not None:
-            library.params = replace(library.params, candidates=candidates, candidate_fraction=0.0)
+            library.params = replace(
+                library.params, candidates=candidates, candidate_fraction=0.0, exact_up_to=0
+            )
         queries = [
             paths[i] for i in rng.choice(len(paths), min(n_queries, len(paths)), replace=False)
         ]

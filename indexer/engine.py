@@ -81,15 +81,19 @@ class RankingParams:
     candidate_fraction : float
         ... or this fraction of the library, when more (recall@20 against the exact ranking
         fell to 0.84 at 100,000 clips with 200 candidates and was 0.965 with 1,000).
+    exact_up_to : int
+        Libraries of at most this many clips are re-ranked in full, so the default pipeline
+        returns the exact ranking there (566 short Kinect clips: ≈ 12 ms a query).
     squared : bool
         Squared Euclidean step costs in the DTW (see :func:`indexer.band_dtw.band_dtw`).
     """
 
-    window_s: float = 0.27
+    window_s: float = 0.8
     max_duration_ratio: float | None = 3.0
     candidates: int = 200
     candidate_fraction: float = 0.01
-    squared: bool = False
+    exact_up_to: int = 1000
+    squared: bool = True
 
     def window_frames(self, fps: float) -> int:
         """The band half-width in frames of sequences at ``fps``."""
@@ -107,6 +111,8 @@ class RankingParams:
 
     def candidate_count(self, library_size: int) -> int:
         """How many first-stage candidates to re-rank in a library of this size."""
+        if library_size <= self.exact_up_to:
+            return library_size
         return min(
             library_size, max(self.candidates, math.ceil(self.candidate_fraction * library_size))
         )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -35,7 +36,7 @@ def load_bundle(
         with np.load(Path(path), allow_pickle=False) as data:
             meta: dict[str, Any] = json.loads(str(data["meta"]))
             arrays = {k: np.asarray(data[k]) for k in data.files if k != "meta"}
-    except (OSError, ValueError, KeyError) as exc:
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
         raise ValueError(f"{path}: not a {fmt} bundle ({exc})") from exc
     if meta.get("format") != fmt or meta.get("version") != version:
         raise ValueError(

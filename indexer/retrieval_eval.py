@@ -64,11 +64,12 @@ class EvalSettings:
     normalisation: Normalisation = "level"
     ksvd_iter: int = 10
     ksvd_frames: int = 20_000
-    n_components: int = 8
+    n_components: int = 24
     candidates: int = 200
-    window_s: float = 0.27
+    exact_up_to: int = 1000
+    window_s: float = 0.8
     max_duration_ratio: float | None = 3.0
-    squared: bool = False
+    squared: bool = True
     baselines: bool = True
     seed: int = 0
 
@@ -150,6 +151,7 @@ def run_retrieval_eval(
             window_s=settings.window_s,
             max_duration_ratio=settings.max_duration_ratio,
             candidates=settings.candidates,
+            exact_up_to=settings.exact_up_to,
             squared=settings.squared,
         ),
         n_columns=pyramid.n_columns if pyramid else None,

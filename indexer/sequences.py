@@ -44,8 +44,8 @@ class SequenceEncoder:
     Parameters
     ----------
     n_components : int
-        PCA dimensions kept per frame (8 kept 94% of the variance of Bandai-Namco frames and
-        retrieved as well as all 63).
+        PCA dimensions kept per frame (8 keep 94% of the variance of Bandai-Namco frames and
+        retrieve as well as all 63 there; the noisier Kinect clips of MSR Action3D need 24).
     target_fps : float
         Common frame rate of the sequences.
     n_keyframes : int
@@ -64,7 +64,7 @@ class SequenceEncoder:
 
     def __init__(
         self,
-        n_components: int = 8,
+        n_components: int = 24,
         target_fps: float = 15.0,
         n_keyframes: int = 16,
         duration_weight: float = 10.0,

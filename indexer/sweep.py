@@ -59,6 +59,9 @@ def stpm_grid(quick: bool = False) -> list[StpmRow]:
     return rows
 
 
+STPM_CANDIDATES = 50  # re-ranked by the stpm+band-dtw rows of the sweep
+
+
 def _score(
     library: LabelledLibrary, ranker: Ranker, codes: list[ClipCode], method: Method
 ) -> dict[str, Any]:
@@ -102,7 +105,14 @@ def sweep_stpm(
                     descriptor=encoder.transform_one(motion),
                 )
             )
-        ranker = Ranker(codes, target_fps=sequences.target_fps, n_columns=encoder.n_columns)
+        # 50 of the 224 clips: enough for the first stage's quality to show (the default's
+        # exact_up_to would re-rank every clip of so small a library)
+        ranker = Ranker(
+            codes,
+            target_fps=sequences.target_fps,
+            params=RankingParams(candidates=STPM_CANDIDATES, candidate_fraction=0.0, exact_up_to=0),
+            n_columns=encoder.n_columns,
+        )
         nnz = float(np.mean([c.descriptor.keys.size for c in codes if c.descriptor]))
         for method in ("stpm", "stpm+band-dtw"):
             yield {
@@ -119,17 +129,19 @@ def sweep_stpm(
 def sweep_pipeline(library: LabelledLibrary, *, progress: bool = True) -> Iterator[dict[str, Any]]:
     """Yield one result per setting of the default pipeline's stages."""
     settings: list[dict[str, Any]] = []
-    for window in (0.0, 0.13, 0.27, 0.4, 0.8, 10.0):
+    for window in (0.0, 0.27, 0.4, 0.6, 0.8, 1.2, 10.0):
         settings.append({"window_s": window})
     for ratio in (None, 2.0, 3.0, 5.0):
         settings.append({"max_duration_ratio": ratio})
-    for comps in (4, 8, 16, 63):
+    for comps in (8, 16, 24, 32, 63):
         settings.append({"n_components": comps})
+    settings.append({"squared": False})
+    settings.append({"squared": False, "window_s": 0.27, "n_components": 8})  # the old default
     for cand in (20, 50, 100, 200):
-        settings.append({"candidates": cand})
+        settings.append({"candidates": cand, "exact_up_to": 0})
     encoders: dict[int, tuple[SequenceEncoder, list[ClipCode]]] = {}
     for change in progress_bar(settings, "pipeline sweep", enabled=progress):
-        comps = int(change.get("n_components", 8))
+        comps = int(change.get("n_components", SequenceEncoder().n_components))
         if comps not in encoders:
             enc = SequenceEncoder(n_components=comps).fit(library.motions)
             seqs = [enc.sequence(m) for m in library.motions]
@@ -143,6 +155,7 @@ def sweep_pipeline(library: LabelledLibrary, *, progress: bool = True) -> Iterat
             "method": method,
             "n_components": comps,
             "window_s": params.window_s,
+            "squared": params.squared,
             "max_duration_ratio": params.max_duration_ratio,
             "candidates": params.candidates,
             **_score(library, ranker, codes, method),

@@ -40,10 +40,13 @@ def retrieval(
     levels: Annotated[int, typer.Option(help="Pyramid levels L")] = 3,
     normalisation: Annotated[str, typer.Option(help="none, level or cube")] = "level",
     candidates: Annotated[int, typer.Option(help="First-stage candidates re-ranked")] = 200,
-    window: Annotated[float, typer.Option(help="DTW band half-width, seconds")] = 0.27,
+    exact_up_to: Annotated[
+        int, typer.Option(help="Re-rank every clip of libraries up to this size (0: never)")
+    ] = 1000,
+    window: Annotated[float, typer.Option(help="DTW band half-width, seconds")] = 0.8,
     duration_ratio: Annotated[float, typer.Option(help="Duration gate (0 disables)")] = 3.0,
-    components: Annotated[int, typer.Option(help="PCA dimensions per frame")] = 8,
-    squared: Annotated[bool, typer.Option("--squared/--euclidean", help="DTW step cost")] = False,
+    components: Annotated[int, typer.Option(help="PCA dimensions per frame")] = 24,
+    squared: Annotated[bool, typer.Option("--squared/--euclidean", help="DTW step cost")] = True,
     baselines: Annotated[bool, typer.Option(help="Also run the DTW and bag-of-codes baselines")] = (
         True
     ),
@@ -69,6 +72,7 @@ def retrieval(
         n_levels=levels,
         normalisation=cast(Normalisation, normalisation),
         candidates=candidates,
+        exact_up_to=exact_up_to,
         window_s=window,
         n_components=components,
         squared=squared,

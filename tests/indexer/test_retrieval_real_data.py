@@ -62,3 +62,18 @@ def test_bandai_dataset2_cross_session_group(shared_data: Path, tmp_path: Path) 
     )
     assert r["protocol"] == "cross-group"
     assert r["map"] >= r["baselines"]["dtw"]["map"]
+
+
+def test_msr_action3d_cross_subject_beats_dtw(shared_data: Path, tmp_path: Path) -> None:
+    r = _eval(
+        shared_data / "msr-action3d" / "skeleton_real3d",
+        "--label-column",
+        "action",
+        "--cross-group",
+        "subject",
+        out=tmp_path,
+    )
+    # 567 recordings; one is empty in every frame and is left out (and listed)
+    assert r["n_clips"] == 566 and r["n_classes"] == 20
+    assert r["protocol"] == "cross-group"
+    assert r["map"] >= r["baselines"]["dtw"]["map"]
