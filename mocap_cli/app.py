@@ -32,6 +32,22 @@ app.add_typer(eval_app, name="eval")
 app.add_typer(bench_app, name="bench")
 app.add_typer(index_app, name="index")
 app.command("search")(search_command)
+from mocap_cli.synth import bench_synthesis, eval_synthesis, synth_app  # noqa: E402
+
+app.add_typer(synth_app, name="synth")
+eval_app.command("synthesis")(eval_synthesis)
+bench_app.command("synthesis")(bench_synthesis)
+from mocap_cli.correction import (  # noqa: E402
+    bench_correction,
+    correct,
+    correction_app,
+    eval_correction,
+)
+
+app.add_typer(correction_app, name="correction")
+app.command("correct")(correct)
+eval_app.command("correction")(eval_correction)
+bench_app.command("correction")(bench_correction)
 from mocap_cli.worker import jobs_bench, worker_command  # noqa: E402
 
 app.command("worker")(worker_command)

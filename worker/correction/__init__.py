@@ -1,1 +1,1 @@
-"""Kinect posture correction: reliability, GP spatial prior, per-frame reconstruction (thesis Ch. 5)."""
+"""Kinect posture correction: reliability, GP prior, per-frame reconstruction (thesis Ch. 5)."""

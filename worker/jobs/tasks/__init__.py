@@ -1,5 +1,6 @@
-"""The built-in job kinds: ``index-add`` (production) and ``noop`` / ``sleep`` (diagnostics)."""
+"""The built-in job kinds: ``index-add``, ``synthesis`` and ``correction`` (production) and
+``noop`` / ``sleep`` (diagnostics)."""
 
-from worker.jobs.tasks import diagnostic, index_add
+from worker.jobs.tasks import correction, diagnostic, index_add, synthesis
 
-__all__ = ["diagnostic", "index_add"]
+__all__ = ["correction", "diagnostic", "index_add", "synthesis"]

@@ -1,0 +1,228 @@
+"""``mocap synth train|sample``, ``mocap eval synthesis`` and ``mocap bench synthesis``."""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+from motion.errors import MotionError
+
+synth_app = typer.Typer(
+    help="Motion variation synthesis (SLFM, thesis Ch. 4).", no_args_is_help=True
+)
+_err = Console(stderr=True)
+
+
+def _fail(exc: MotionError) -> typer.Exit:
+    _err.print(f"[red]error[/red] ({exc.kind}): {exc}", highlight=False, soft_wrap=True)
+    return typer.Exit(code=2)
+
+
+@contextmanager
+def _bar(description: str) -> Iterator[Callable[[str, float], None]]:
+    """A rich progress bar on stderr, fed by ``progress(stage, fraction)`` callbacks."""
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TimeElapsedColumn(),
+        console=_err,
+        transient=True,
+    ) as bar:
+        task = bar.add_task(description, total=1.0)
+
+        def update(stage: str, fraction: float) -> None:
+            bar.update(task, completed=fraction, description=f"{description}: {stage}")
+
+        yield update
+
+
+@synth_app.command("train")
+def train_command(
+    clips: Annotated[list[Path], typer.Argument(help="Training BVH clips (two or more)")],
+    model: Annotated[Path, typer.Option("--model", help="Model file to write (.npz)")],
+    seed: Annotated[int, typer.Option(help="Seed of the inducing-point choice")] = 0,
+    max_iter: Annotated[int, typer.Option(min=1, help="L-BFGS-B iterations per SLFM")] = 60,
+    inducing: Annotated[int, typer.Option(min=4, help="Inducing inputs of sparse SLFMs")] = 60,
+) -> None:
+    """Fit the synthesis model on a few clips of one motion on one skeleton."""
+    from worker.synthesis.api import train
+
+    params = {"max_iter": max_iter, "n_inducing": inducing}
+    try:
+        with _bar("training") as update:
+            fitted = train(clips=clips, model_out=model, seed=seed, progress=update, params=params)
+    except MotionError as exc:
+        raise _fail(exc) from exc
+    _err.print(
+        f"trained on {len(clips)} clips ({fitted.n_training_frames_} frames) in "
+        f"{fitted.train_seconds_:.1f} s; wrote {model}"
+    )
+
+
+@synth_app.command("sample")
+def sample_command(
+    model: Annotated[Path, typer.Option("--model", help="Model file from `mocap synth train`")],
+    out: Annotated[Path, typer.Option("--out", help="Folder for the variants")],
+    variants: Annotated[int, typer.Option(min=1, max=10_000)] = 10,
+    seconds: Annotated[float, typer.Option(min=0.2, max=3600.0)] = 5.0,
+    seed: Annotated[int, typer.Option()] = 0,
+    compact: Annotated[
+        bool, typer.Option(help="Pelvis as root, no position channels below it (for pybvh)")
+    ] = False,
+) -> None:
+    """Write variants as BVH on the training skeleton (reproducible for a seed)."""
+    from worker.synthesis.api import sample_variants
+    from worker.synthesis.model import MotionSynthesisModel
+
+    try:
+        fitted = MotionSynthesisModel.load(model)
+        with _bar("sampling") as update:
+            paths = sample_variants(
+                model=fitted,
+                variants=variants,
+                seconds=seconds,
+                seed=seed,
+                out_dir=out,
+                progress=update,
+                compact=compact,
+            )
+    except MotionError as exc:
+        raise _fail(exc) from exc
+    _err.print(f"wrote {len(paths)} variants to {out}")
+
+
+def eval_synthesis(
+    clips: Annotated[list[Path], typer.Argument(help="Training BVH clips")],
+    library: Annotated[Path, typer.Option("--library", help="Labelled library folder")],
+    labels: Annotated[Path, typer.Option("--labels", help="Labels CSV with a 'file' column")],
+    out: Annotated[Path, typer.Option("--out", help="Folder for JSON, PNG and variants")],
+    label_column: Annotated[str, typer.Option(help="Column holding the class")] = "label",
+    variants: Annotated[int, typer.Option(min=2, max=1000)] = 20,
+    seconds: Annotated[
+        float | None, typer.Option(help="Variant length (default: mean training length)")
+    ] = None,
+    seed: Annotated[int, typer.Option()] = 0,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the full JSON")] = False,
+) -> None:
+    """Variation (eq. 4.5), class kept, jerk, foot sliding and novelty of the variants, as JSON."""
+    from worker.synthesis.evaluation import run_synthesis_eval
+
+    try:
+        with _bar("synthesis evaluation") as update:
+            result = run_synthesis_eval(
+                clips,
+                library=library,
+                labels=labels,
+                label_column=label_column,
+                variants=variants,
+                seconds=seconds,
+                seed=seed,
+                out_dir=out,
+                progress=update,
+            )
+    except MotionError as exc:
+        raise _fail(exc) from exc
+    (out / "synthesis.json").write_text(json.dumps(result, indent=2))
+    printed = result if as_json else {k: v for k, v in result.items() if k != "jerk_cm_s3"}
+    sys.stdout.write(json.dumps(printed, indent=2) + "\n")
+
+
+def bench_synthesis(
+    clips: Annotated[list[Path], typer.Argument(help="Training BVH clips")],
+    seconds: Annotated[float, typer.Option(help="Length of each timed variant")] = 10.0,
+    repeats: Annotated[int, typer.Option(min=1, max=50, help="Timed variants")] = 5,
+    train_repeats: Annotated[int, typer.Option(min=1, max=20, help="Timed trainings")] = 3,
+) -> None:
+    """Training and sampling time (medians), exact-versus-VFE SLFM baseline, machine (JSON)."""
+    from worker.synthesis.bench import bench
+
+    try:
+        result = bench(clips, seconds=seconds, repeats=repeats, train_repeats=train_repeats)
+    except MotionError as exc:
+        raise _fail(exc) from exc
+    sys.stdout.write(json.dumps(result, indent=2) + "\n")
+
+
+@synth_app.command("sample-data")
+def sample_data_command(
+    out: Annotated[Path, typer.Argument(help="Folder for the generated training clips")],
+    label: Annotated[str, typer.Option(help="Motion class (walk, run, jump, ...)")] = "walk",
+    clips: Annotated[int, typer.Option(min=2, max=50)] = 6,
+    seed: Annotated[int, typer.Option()] = 0,
+) -> None:
+    """Write a generated training set on one skeleton (for trying synthesis without real data)."""
+    from worker.synthesis.sample_set import write_sample_set
+
+    try:
+        paths = write_sample_set(out, label=label, n=clips, seed=seed)
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc)) from exc
+    _err.print(f"wrote {len(paths)} {label} clips to {out}")
+
+
+@synth_app.command("filmstrips")
+def filmstrips_command(
+    model: Annotated[Path, typer.Option("--model", help="Model file from `mocap synth train`")],
+    clip: Annotated[Path, typer.Option("--clip", help="A training clip to show beside them")],
+    out: Annotated[Path, typer.Option("--out", help="Folder for the PNGs")],
+    variants: Annotated[int, typer.Option(min=1, max=20)] = 3,
+    seconds: Annotated[float | None, typer.Option(help="Default: the clip's length")] = None,
+    seed: Annotated[int, typer.Option()] = 0,
+    panels: Annotated[int, typer.Option(min=2, max=16)] = 8,
+) -> None:
+    """Filmstrips (common skeleton) of a training clip and of variants, one PNG each."""
+    import numpy as np
+
+    from motion.formats.bvh import read_bvh
+    from motion.kinematics import forward_kinematics
+    from motion.mapping import map_to_common
+    from motion.normalise import normalise
+    from motion.plot import plot_filmstrip
+    from worker.synthesis.model import MotionSynthesisModel
+
+    def strip(bvh: object, path: Path, title: str) -> None:
+        assert isinstance(bvh, BvhClipType)
+        motion = normalise(map_to_common(forward_kinematics(bvh)), mode="clip")
+        lifted = motion.positions.copy()
+        lifted[..., 1] += motion.root_trajectory[:, None, 1]
+        plot_filmstrip(lifted, path, fps=motion.fps, title=title, n_panels=panels)
+
+    from motion.clip import BvhClip as BvhClipType
+
+    try:
+        fitted = MotionSynthesisModel.load(model)
+        train = read_bvh(clip)
+        out.mkdir(parents=True, exist_ok=True)
+        strip(train, out / "training.png", f"training clip {clip.name}")
+        n = train.n_frames if seconds is None else round(seconds / fitted.structure_.frame_time)
+        pngs = [out / "training.png"]
+        for i in range(variants):
+            variant = fitted.sample(max(n, 4), np.random.default_rng([seed, i]))
+            pngs.append(out / f"variant_{i:03d}.png")
+            strip(variant, pngs[-1], f"variant {i} (seed {seed})")
+        _stack_pngs(pngs, out / "comparison.png")
+    except MotionError as exc:
+        raise _fail(exc) from exc
+    _err.print(f"wrote {variants + 1} filmstrips and comparison.png to {out}")
+
+
+def _stack_pngs(paths: list[Path], out: Path) -> None:
+    """One PNG with the given PNGs one under the other (left-aligned, white padding)."""
+    import matplotlib.image as mpimg
+    import numpy as np
+
+    images = [np.asarray(mpimg.imread(p), dtype=np.float32) for p in paths]
+    images = [im if im.shape[2] == 4 else np.dstack([im, np.ones(im.shape[:2])]) for im in images]
+    width = max(im.shape[1] for im in images)
+    rows = [
+        np.pad(im, ((0, 0), (0, width - im.shape[1]), (0, 0)), constant_values=1.0) for im in images
+    ]
+    mpimg.imsave(out, np.clip(np.concatenate(rows, axis=0), 0.0, 1.0))

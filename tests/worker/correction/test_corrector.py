@@ -1,0 +1,178 @@
+"""The per-frame energy, the stateful corrector and its robustness."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from motion import skeleton
+from worker.correction.corrector import (
+    CorrectorSettings,
+    EnergyWeights,
+    PostureCorrector,
+    fill_missing,
+    reacquire_gain,
+)
+from worker.correction.frames import bone_lengths, missing_mask
+from worker.correction.model import CorrectionModel
+from worker.correction.simulator import SimulatedRecording
+
+
+def _frames(corrector: PostureCorrector, pair: SimulatedRecording) -> list:
+    return [
+        corrector.correct_frame(pair.kinect[t], pair.tracking[t], pair.timestamps[t])
+        for t in range(pair.n_frames)
+    ]
+
+
+def test_frame_at_a_time_and_whole_recording_agree_exactly(
+    small_model: CorrectionModel, train_pairs: list[SimulatedRecording]
+) -> None:
+    pair = train_pairs[3]
+    live = small_model.corrector()
+    frames = _frames(live, pair)
+    batch = small_model.corrector().correct_sequence(pair.kinect, pair.tracking, pair.timestamps)
+    np.testing.assert_array_equal(np.stack([f.positions for f in frames]), batch.positions)
+    np.testing.assert_array_equal(np.stack([f.reconstructed for f in frames]), batch.reconstructed)
+    np.testing.assert_array_equal(np.stack([f.reliability for f in frames]), batch.reliability)
+    # A corrector reused after another stream gives the same result once reset.
+    live.reset()
+    again = _frames(live, pair)
+    np.testing.assert_array_equal(np.stack([f.positions for f in again]), batch.positions)
+    # ... and state matters: without the reset the result differs.
+    stale = _frames(live, pair)
+    assert not np.array_equal(np.stack([f.positions for f in stale]), batch.positions)
+
+
+def test_the_closed_form_minimises_the_per_frame_energy() -> None:
+    rng = np.random.default_rng(0)
+    w = EnergyWeights(temporal_unit_cm=3.0, reliability_unit_cm=1.5)
+    mu, var = rng.normal(0, 5, (20, 3)), rng.uniform(0.5, 20, (20, 3))
+    p, r = rng.normal(0, 5, (20, 3)), rng.uniform(0, 1, 20)
+    a, b = w.spatial / (2 * var), w.temporal / w.temporal_unit_cm**2
+    c = w.reliability / w.reliability_unit_cm**2 * r[:, None] ** 2
+
+    def energy(y: np.ndarray) -> float:
+        return float(np.sum(a * (y - mu) ** 2 + b * (y - p) ** 2 + c * y**2))
+
+    y = (a * mu + b * p) / (a + b + c)
+    for _ in range(50):
+        assert energy(y) <= energy(y + rng.normal(0, 0.1, y.shape))
+
+
+def test_each_term_alone_behaves_as_its_definition(
+    small_model: CorrectionModel, train_pairs: list[SimulatedRecording]
+) -> None:
+    pair = train_pairs[0]
+    no_lengths = CorrectorSettings(length_iterations=0)
+    # E_R alone with every joint present: no residual, the input comes back unchanged.
+    er = small_model.corrector(small_model.weights.only(("ER",)), no_lengths)
+    for t in range(5):
+        if missing_mask(pair.kinect[t : t + 1], pair.tracking[t : t + 1]).any():
+            continue
+        out = er.correct_frame(pair.kinect[t], pair.tracking[t], pair.timestamps[t])
+        np.testing.assert_allclose(out.positions, pair.kinect[t], atol=1e-9)
+    # E_S alone: the output is the input plus the GP's mean residual.
+    es = small_model.corrector(small_model.weights.only(("ES",)), no_lengths)
+    first = es.correct_frame(pair.kinect[0], pair.tracking[0], 0.0)
+    assert not np.allclose(first.positions, pair.kinect[0])
+
+
+def test_missing_nan_zero_frames_and_a_mid_motion_start_never_raise(
+    small_model: CorrectionModel, train_pairs: list[SimulatedRecording]
+) -> None:
+    pair = train_pairs[4]
+    pos, states = pair.kinect.copy(), pair.tracking.copy()
+    mid = pair.n_frames // 2
+    pos, states, stamps = pos[mid:], states[mid:], pair.timestamps[mid:]  # starts mid-motion
+    pos[0, [5, 6, 7]] = np.nan  # the very first frame lacks an arm
+    pos[3, 9] = 0.0
+    states[4, 2] = 0
+    pos[6:9] = 0.0  # three lost frames
+    states[6:9] = 0
+    pos[10, :15] = np.nan  # five joints left, fewer than min_present: held
+    corrector = small_model.corrector()
+    out = [corrector.correct_frame(pos[t], states[t], stamps[t]) for t in range(len(pos))]
+    for f in out:
+        assert np.all(np.isfinite(f.positions))
+    assert out[0].status == "corrected" and out[0].reconstructed[[5, 6, 7]].all()
+    assert out[3].reconstructed[9] and out[4].reconstructed[2]
+    assert [out[t].status for t in (6, 7, 8, 10)] == ["held"] * 4
+    np.testing.assert_array_equal(out[6].positions, out[5].positions)
+    assert out[6].reconstructed.all() and not out[6].reliability.any()
+    assert out[11].status == "corrected"
+
+
+def test_a_stream_that_starts_lost_passes_frames_through_as_empty(
+    small_model: CorrectionModel,
+) -> None:
+    corrector = small_model.corrector()
+    out = corrector.correct_frame(np.zeros((20, 3)), np.zeros(20, dtype=np.int8), 0.0)
+    assert out.status == "empty" and out.reconstructed.all()
+    assert not out.tracking().any()
+    out = corrector.correct_frame(np.full((20, 3), np.nan), None, 0.033)
+    assert out.status == "empty" and np.all(out.positions == 0.0)
+
+
+def test_fill_from_rest_pose_and_from_the_previous_pose() -> None:
+    pose = skeleton.rest_pose() * [-1, 1, -1] + [0, 100, 250]
+    missing = np.zeros(20, dtype=bool)
+    missing[[skeleton.INDEX["WristLeft"], skeleton.INDEX["HandLeft"]]] = True
+    filled = fill_missing(pose, missing, None)
+    np.testing.assert_allclose(filled, pose, atol=1e-9)  # the rest pose, turned the same way
+    moved = pose + np.array([5.0, 0.0, 0.0])
+    carried = fill_missing(np.where(missing[:, None], 0.0, moved), missing, pose)
+    np.testing.assert_allclose(carried, moved, atol=1e-9)
+
+
+def test_corrected_bone_lengths_are_steadier_than_the_input(
+    small_model: CorrectionModel, train_pairs: list[SimulatedRecording]
+) -> None:
+    pair = train_pairs[2]
+    out = small_model.corrector().correct_sequence(pair.kinect, pair.tracking, pair.timestamps)
+    ok = ~missing_mask(pair.kinect, pair.tracking).any(axis=1)
+    before = bone_lengths(pair.kinect[ok]).std(axis=0).mean()
+    after = bone_lengths(out.positions[ok]).std(axis=0).mean()
+    assert after < 0.5 * before
+
+
+def test_a_re_acquired_joint_drops_the_temporal_term_for_two_frames(
+    small_model: CorrectionModel, train_pairs: list[SimulatedRecording]
+) -> None:
+    pair = train_pairs[0]
+    zero = np.all(pair.kinect == 0.0, axis=-1).any(axis=1)
+    t0 = next(t for t in range(pair.n_frames - 14) if not zero[t : t + 14].any())
+    hand = skeleton.INDEX["HandRight"]
+    states = np.full((14, 20), 2)
+    states[:10, hand] = 1  # inferred, then seen again from frame 10
+    et = small_model.corrector(
+        small_model.weights.only(("ET",)),
+        CorrectorSettings(length_iterations=0, reacquire_frames=2, reacquire_ramp=False),
+    )
+    out = [
+        et.correct_frame(pair.kinect[t0 + k], states[k], pair.timestamps[t0 + k]) for k in range(14)
+    ]
+    for k in (10, 11):  # E_T alone and no history for the hand: its residual is 0
+        np.testing.assert_allclose(out[k].positions[hand], pair.kinect[t0 + k, hand], atol=1e-9)
+    assert not np.allclose(out[10].positions, pair.kinect[t0 + 10])  # the others extrapolate
+    assert not np.allclose(out[12].positions[hand], pair.kinect[t0 + 12, hand])
+
+
+def test_the_temporal_term_is_blended_back_in_after_re_acquisition() -> None:
+    since = np.array([0, 1, 2, 3, 10])
+    np.testing.assert_allclose(reacquire_gain(since, 3, True), [0.25, 0.5, 0.75, 1.0, 1.0])
+    np.testing.assert_allclose(reacquire_gain(since, 2, False), [0.0, 0.0, 1.0, 1.0, 1.0])
+    np.testing.assert_allclose(reacquire_gain(since, 0, True), np.ones(5))
+
+
+def test_bone_lengths_can_come_from_the_corrected_output(
+    small_model: CorrectionModel, train_pairs: list[SimulatedRecording]
+) -> None:
+    pair = train_pairs[0]
+    runs = [
+        small_model.corrector(settings=CorrectorSettings(lengths_from_output=k)).correct_sequence(
+            pair.kinect, pair.tracking, pair.timestamps
+        )
+        for k in (False, True)
+    ]
+    assert np.isfinite(runs[1].positions).all()
+    assert not np.allclose(runs[0].positions, runs[1].positions)

@@ -1,0 +1,89 @@
+"""The ``synthesis`` job kind end to end: a batch of two on the embedded worker (SQLite)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from tests.worker.jobs.conftest import wait_for
+from worker.database import make_engine
+from worker.jobs import store
+from worker.jobs.errors import InvalidJobParametersError
+from worker.jobs.local import start_local_worker
+from worker.jobs.models import JobStatus
+from worker.jobs.registry import TaskRegistry
+from worker.jobs.views import JobSpec
+
+
+def test_synthesis_refuses_bad_parameters(registry: TaskRegistry) -> None:
+    spec = registry.get("synthesis")
+    for bad in (
+        {},
+        {"uploads": ["a.bvh"]},  # fewer than two examples
+        {"uploads": ["a.bvh", "/abs.bvh"]},
+        {"uploads": ["a.bvh", "../b.bvh"]},
+        {"uploads": ["a.bvh", "b.bvh"], "variants": 0},
+        {"uploads": ["a.bvh", "b.bvh"], "seconds": 0},
+        {"uploads": ["a.bvh", "b.bvh"], "unknown": 1},
+    ):
+        with pytest.raises(InvalidJobParametersError):
+            spec.validate(bad)
+
+
+@pytest.mark.slow
+def test_synthesis_job_writes_variants(
+    tmp_path: Path, registry: TaskRegistry, sqlite_url: str
+) -> None:
+    from motion.formats.bvh import read_bvh
+    from worker.synthesis.sample_set import write_sample_set
+
+    data, index = tmp_path / "data", tmp_path / "index"
+    index.mkdir()
+    examples = write_sample_set(data / "uploads" / "walks", label="walk", n=3, seed=3)
+    bad = data / "uploads" / "walks" / "broken.bvh"
+    bad.write_text("HIERARCHY\nROOT a\n{\n")
+    engine = make_engine(sqlite_url)
+    handle = start_local_worker(
+        database_url=sqlite_url, data_dir=data, index_dir=index, poll_interval_s=0.1
+    )
+    try:
+        params = {
+            "uploads": [f"walks/{p.name}" for p in examples],
+            "variants": 2,
+            "seconds": 1.0,
+            "seed": 4,
+        }
+        # One batch: a good training set and one with a broken example.
+        job, failing = (
+            sub.job
+            for sub in store.submit_batch(
+                engine=engine,
+                specs=[
+                    JobSpec(kind="synthesis", parameters=params),
+                    JobSpec(
+                        kind="synthesis",
+                        parameters={"uploads": [f"walks/{examples[0].name}", "walks/broken.bvh"]},
+                    ),
+                ],
+                registry=registry,
+                enqueuer=handle,
+            )
+        )
+        done = wait_for(engine, job.id, timeout=300)
+        failed = wait_for(engine, failing.id, timeout=300)
+    finally:
+        handle.stop()
+        engine.dispose()
+    assert done.status == JobStatus.succeeded, done.error
+    assert sorted(done.result_files) == ["report.json", "variant_000.bvh", "variant_001.bvh"]
+    results = data / "results" / job.id
+    variant = read_bvh(results / "variant_000.bvh")
+    assert variant.joint_names == read_bvh(examples[0]).joint_names
+    assert variant.n_frames == round(1.0 * variant.fps)
+    report = json.loads((results / "report.json").read_text())
+    assert report["variants"] == ["variant_000.bvh", "variant_001.bvh"] and report["seed"] == 4
+    # A broken example fails the job for good, naming the file.
+    assert failed.status == JobStatus.failed
+    assert failed.error is not None and "broken.bvh" in str(failed.error)

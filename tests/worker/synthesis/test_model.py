@@ -1,0 +1,198 @@
+"""The synthesis model on generated walks: fit, sample, export, persistence, typed errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pybvh
+import pytest
+
+from motion.clip import BvhClip, BvhJoint
+from motion.formats.bvh import read_bvh, write_bvh
+from motion.kinematics import forward_kinematics
+from worker.synthesis.errors import (
+    ClipTooShortError,
+    ModelFileError,
+    SkeletonMismatchError,
+    TooFewClipsError,
+)
+from worker.synthesis.model import MotionSynthesisModel
+from worker.synthesis.representation import build_structure, represent
+
+FAST: dict[str, Any] = {"max_iter": 15, "max_opt_rows": 200, "n_inducing": 20, "exact_max": 60}
+
+
+@pytest.fixture(scope="module")
+def model(walk_clips: list[BvhClip]) -> MotionSynthesisModel:
+    return MotionSynthesisModel(**FAST).fit(walk_clips)
+
+
+def test_partitions_follow_the_hierarchy(walk_clips: list[BvhClip]) -> None:
+    s = build_structure(walk_clips, ["a", "b", "c", "d"])
+    names = {s.joints[int(j)].name: int(p) for j, p in zip(s.modelled, s.partition, strict=True)}
+    assert s.joints[s.pelvis].name == "pelvis"
+    assert names["calf_l"] == names["foot_l"] == names["thigh_l"]
+    assert names["calf_l"] != names["calf_r"]
+    assert names["lowerarm_l"] == names["clavicle_l"] != names["spine_02"]
+    # A_i: the wrist's ancestors are the elbow, shoulder and clavicle of its own arm
+    k = [s.joints[int(j)].name for j in s.modelled].index("hand_l")
+    assert [s.joints[int(s.modelled[a])].name for a in s.ancestors[k]] == [
+        "clavicle_l",
+        "upperarm_l",
+        "lowerarm_l",
+    ]
+
+
+def test_representation_is_lossless_for_the_root_path(walk_clips: list[BvhClip]) -> None:
+    s = build_structure(walk_clips, ["a", "b", "c", "d"])
+    data = represent(walk_clips[1], s)
+    steps = np.linalg.norm(data.root_motion[1:, :2], axis=1)
+    truth = np.linalg.norm(np.diff(data.root_pos[:, [0, 2]], axis=0), axis=1)
+    np.testing.assert_allclose(steps, truth, atol=1e-9)
+
+
+def test_sample_is_reproducible_and_varies(model: MotionSynthesisModel) -> None:
+    a = model.sample(60, np.random.default_rng(1))
+    b = model.sample(60, np.random.default_rng(1))
+    c = model.sample(60, np.random.default_rng(2))
+    assert a.n_frames == 60 and np.isfinite(a.values).all()
+    np.testing.assert_array_equal(a.values, b.values)
+    assert np.abs(a.values - c.values).max() > 1.0
+
+
+def test_variant_stays_in_the_training_range(
+    model: MotionSynthesisModel, walk_clips: list[BvhClip]
+) -> None:
+    clip = model.sample(240, np.random.default_rng(3))
+    pos = forward_kinematics(clip).positions
+    train = np.concatenate([forward_kinematics(c).positions for c in walk_clips])
+    height = pos[..., 1].max(axis=1) - pos[..., 1].min(axis=1)
+    train_height = train[..., 1].max(axis=1) - train[..., 1].min(axis=1)
+    assert 0.8 * train_height.min() < np.median(height) < 1.2 * train_height.max()
+    root = pos[:, 0, [0, 2]]
+    speed = np.linalg.norm(np.diff(root, axis=0), axis=1).mean() * clip.fps
+    assert speed > 20.0  # a walk travels (cm/s)
+
+
+def test_variant_opens_in_our_reader_and_in_pybvh(
+    model: MotionSynthesisModel, tmp_path: Path
+) -> None:
+    clip = model.sample(50, np.random.default_rng(4))
+    path = write_bvh(clip, tmp_path / "variant.bvh")
+    again = read_bvh(path)
+    assert again.joint_names == clip.joint_names and again.n_frames == 50
+    np.testing.assert_allclose(again.values, clip.values)
+    other = pybvh.read_bvh_file(path, warn_on_world_up_disagreement=False)
+    pos = pybvh.frames_to_node_positions(other, centered="world")
+    assert np.asarray(pos).shape[0] == 50
+    ours = forward_kinematics(again, end_sites=False).positions
+    assert np.asarray(pos).shape[1] >= ours.shape[1]
+
+
+def test_save_load_round_trip(model: MotionSynthesisModel, tmp_path: Path) -> None:
+    path = model.save(tmp_path / "m.npz")
+    again = MotionSynthesisModel.load(path)
+    np.testing.assert_allclose(
+        again.sample(30, np.random.default_rng(5)).values,
+        model.sample(30, np.random.default_rng(5)).values,
+    )
+
+
+def test_gait_phase_recovers_a_cycle() -> None:
+    from worker.synthesis.model import gait_phase
+
+    t = np.arange(200, dtype=np.float64)
+    rng = np.random.default_rng(0)
+    frames = []
+    for rate, shift in ((0.20, 0.0), (0.25, 1.0)):
+        a = rate * t + shift
+        noise = 0.05 * rng.normal(size=t.size)
+        cols = [np.cos(a), np.sin(a), 0.5 * np.cos(a + 0.3), 0.8 * np.sin(a) + noise]
+        frames.append(np.stack(cols, 1))
+    tempo, offset = gait_phase(frames, np.arange(4))
+    # the same direction of rotation for both clips, at their own rates
+    np.testing.assert_allclose(np.abs(tempo), [0.20, 0.25], atol=2e-3)
+    assert np.sign(tempo[0]) == np.sign(tempo[1])
+    # the phase difference between the clips at frame 0 is their shift
+    diff = np.angle(np.exp(1j * (offset[1] - offset[0])))
+    assert abs(abs(diff) - 1.0) < 0.05
+
+
+def test_acceptance_test_uses_the_training_speeds(model: MotionSynthesisModel) -> None:
+    lo, hi = model.speed_range_
+    assert 0 <= lo <= hi
+    width = model.width_
+    rp0 = 6 * model.structure_.n_modelled
+    fps = 1.0 / model.structure_.frame_time
+    frames = np.zeros((90, width))
+    frames[:, rp0 + 4] = 0.5 * (lo + hi) / fps  # cm per frame along x
+    assert model.acceptance_violation(frames) == 0.0
+    frames[30:, rp0 + 4] = 2.0 * hi / fps  # the last second twice the fastest training one
+    # the last second is one of the windows
+    assert model.acceptance_violation(frames) == pytest.approx(2.0 * hi - 1.1 * hi, rel=1e-6)
+    np.testing.assert_allclose(model.window_speeds(frames)[-1], 2.0 * hi)
+    if lo > 0:
+        frames[30:, rp0 + 4] = 0.5 * lo / fps  # the last second half the slowest one
+        assert model.acceptance_violation(frames) > 0.0
+    clip, rejected, accepted = model.sample_checked(40, np.random.default_rng(9))
+    assert clip.n_frames == 40 and rejected >= 0
+    assert accepted or rejected == model.accept_retries
+    strict = MotionSynthesisModel(**model.get_params())
+    assert strict.get_params()["accept_retries"] == model.accept_retries
+
+
+def test_corrupt_model_files(tmp_path: Path) -> None:
+    with pytest.raises(ModelFileError, match="not found"):
+        MotionSynthesisModel.load(tmp_path / "missing.npz")
+    junk = tmp_path / "junk.npz"
+    junk.write_bytes(b"not a bundle at all")
+    with pytest.raises(ModelFileError, match=r"junk\.npz"):
+        MotionSynthesisModel.load(junk)
+    other = tmp_path / "other.npz"
+    np.savez(other, meta=np.array('{"format": "something-else", "version": 1}'))
+    with pytest.raises(ModelFileError, match="something"):
+        MotionSynthesisModel.load(other)
+
+
+def test_bad_training_sets(walk_clips: list[BvhClip]) -> None:
+    with pytest.raises(TooFewClipsError):
+        MotionSynthesisModel(**FAST).fit(walk_clips[:1])
+    short = BvhClip(
+        joints=walk_clips[1].joints,
+        values=walk_clips[1].values[:5],
+        frame_time=walk_clips[1].frame_time,
+    )
+    with pytest.raises(ClipTooShortError, match=r"short\.bvh"):
+        MotionSynthesisModel(**FAST).fit([walk_clips[0], short], ["a.bvh", "short.bvh"])
+    renamed = [
+        BvhJoint(j.name + "_x", j.parent, j.offset, j.channels, j.end_site)
+        for j in walk_clips[1].joints
+    ]
+    other = BvhClip(
+        joints=renamed, values=walk_clips[1].values, frame_time=walk_clips[1].frame_time
+    )
+    with pytest.raises(SkeletonMismatchError, match=r"b\.bvh"):
+        MotionSynthesisModel(**FAST).fit([walk_clips[0], other], ["a.bvh", "b.bvh"])
+    longer = [
+        BvhJoint(j.name, j.parent, j.offset * 1.5, j.channels, j.end_site)
+        for j in walk_clips[1].joints
+    ]
+    scaled = BvhClip(
+        joints=longer, values=walk_clips[1].values, frame_time=walk_clips[1].frame_time
+    )
+    with pytest.raises(SkeletonMismatchError, match="offset"):
+        MotionSynthesisModel(**FAST).fit([walk_clips[0], scaled], ["a.bvh", "b.bvh"])
+
+
+def test_compact_export_keeps_the_motion(model: MotionSynthesisModel) -> None:
+    full = model.sample(40, np.random.default_rng(8))
+    compact = model.sample(40, np.random.default_rng(8), compact=True)
+    assert compact.joints[0].parent == -1
+    assert all(not any(c.endswith("position") for c in j.channels) for j in compact.joints[1:])
+    a, b = forward_kinematics(full), forward_kinematics(compact)
+    for name in ("pelvis", "head", "foot_l", "hand_r"):
+        np.testing.assert_allclose(
+            a.positions[:, a.names.index(name)], b.positions[:, b.names.index(name)], atol=1e-6
+        )

@@ -1,0 +1,288 @@
+"""Training pairs (simulated or from files) and fitting of the correction model.
+
+A *pair* is a Kinect recording and its ground truth with the same frames, both camera-space
+metres on the 20 common joints (:class:`~worker.correction.simulator.SimulatedRecording`).
+Pairs come from :func:`simulate_pairs` (clean clips through the simulator) or from
+:func:`load_pairs` (a folder of ``NAME.kinect.jsonl`` + ``NAME.truth.jsonl``).
+
+Training: the GP learns, per joint, the residual between the retargeted truth and the gap-filled,
+normalised Kinect frame, both in the Kinect frame's body frame (:func:`pair_features`). The
+length units of the energy's temporal and reliability terms are then chosen from
+``TEMPORAL_UNITS`` × ``RELIABILITY_UNITS`` by the mean corrected error on validation pairs
+(clips held out from the training clips).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from indexer.progress import progress_bar
+from motion.clip import FloatArray
+from motion.errors import MotionError
+from worker.correction.corrector import CorrectorSettings, EnergyWeights, fill_missing
+from worker.correction.errors import PairsError
+from worker.correction.frames import (
+    CM_PER_M,
+    features,
+    missing_mask,
+    retarget,
+    rotate_yaw,
+    sensor_direction,
+    to_body,
+)
+from worker.correction.gp import SparseGPPrior
+from worker.correction.model import CorrectionModel
+from worker.correction.simulator import (
+    Camera,
+    SimulatedRecording,
+    SimulatorConfig,
+    clean_positions,
+    simulate,
+)
+
+TEMPORAL_UNITS: tuple[float, ...] = (4.0, 8.0, 16.0)
+RELIABILITY_UNITS: tuple[float, ...] = (1.0, 2.0, 4.0)
+KINECT_SUFFIX = ".kinect.jsonl"
+TRUTH_SUFFIX = ".truth.jsonl"
+
+
+def simulate_pairs(
+    clips: Sequence[Path],
+    cameras: Sequence[Camera],
+    *,
+    config: SimulatorConfig | None = None,
+    seed: int = 0,
+    progress: bool = False,
+) -> list[SimulatedRecording]:
+    """Every clip through every camera; seeds differ per (clip, camera) and are reproducible."""
+    out: list[SimulatedRecording] = []
+    for i, clip in enumerate(progress_bar(clips, "simulating Kinect captures", enabled=progress)):
+        clean, fps = clean_positions(clip)
+        for k, camera in enumerate(cameras):
+            out.append(
+                simulate(
+                    clean,
+                    fps=fps,
+                    camera=camera,
+                    config=config,
+                    seed=seed + 1000 * i + k,
+                    name=f"{Path(clip).stem}@{camera.label()}",
+                )
+            )
+    return out
+
+
+def _read_jsonl(path: Path) -> tuple[FloatArray, NDArray[np.int8], FloatArray, float]:
+    from motion.formats.kinect_jsonl import read_kinect_jsonl
+
+    motion = read_kinect_jsonl(path)
+    if motion.skeleton != "kinect_v1":
+        raise PairsError("pairs must use the 20-joint kinect_v1 skeleton", file=path, line=1)
+    stamps = np.asarray(motion.meta["timestamps"], dtype=np.float64)
+    assert motion.tracking is not None
+    return motion.positions, motion.tracking, stamps, motion.fps
+
+
+def load_pairs(folder: Path) -> list[SimulatedRecording]:
+    """Read ``NAME.kinect.jsonl`` + ``NAME.truth.jsonl`` pairs from a folder.
+
+    Raises
+    ------
+    PairsError
+        No pairs, a Kinect file without its truth (or the reverse), different frame counts.
+    MotionFormatError
+        A malformed file (with file and line).
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise PairsError("not a folder of pairs", file=folder)
+    kinect = {p.name[: -len(KINECT_SUFFIX)]: p for p in folder.glob(f"*{KINECT_SUFFIX}")}
+    truth = {p.name[: -len(TRUTH_SUFFIX)]: p for p in folder.glob(f"*{TRUTH_SUFFIX}")}
+    for name in sorted(set(kinect) ^ set(truth)):
+        lonely = kinect.get(name) or truth[name]
+        other = TRUTH_SUFFIX if name in kinect else KINECT_SUFFIX
+        raise PairsError(f"no matching {name}{other} beside it", file=lonely)
+    if not kinect:
+        raise PairsError(f"no {KINECT_SUFFIX} / {TRUTH_SUFFIX} pairs found", file=folder)
+    out: list[SimulatedRecording] = []
+    for name in sorted(kinect):
+        pos, states, stamps, fps = _read_jsonl(kinect[name])
+        gt, _, _, _ = _read_jsonl(truth[name])
+        if gt.shape != pos.shape:
+            raise PairsError(
+                f"{gt.shape[0]} frames, but {kinect[name].name} has {pos.shape[0]}",
+                file=truth[name],
+            )
+        out.append(
+            SimulatedRecording(
+                kinect=pos,
+                tracking=states,
+                truth=gt,
+                occluded=np.zeros(states.shape, dtype=bool),
+                timestamps=stamps,
+                fps=fps,
+                name=name,
+            )
+        )
+    return out
+
+
+def lost_frames(
+    kinect: FloatArray, tracking: NDArray[np.integer], min_present: int
+) -> NDArray[np.bool_]:
+    """Frames with fewer than ``min_present`` usable joints, shape (n_frames,)."""
+    missing = missing_mask(kinect, tracking)
+    return np.asarray((~missing).sum(axis=1) < min_present, dtype=np.bool_)
+
+
+def pair_features(
+    pair: SimulatedRecording, min_present: int = CorrectorSettings().min_present
+) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+    """GP training inputs and targets of one pair.
+
+    Missing joints are filled causally from the previous filled frame (as the corrector fills
+    from its previous output); lost frames are left out.
+
+    Returns
+    -------
+    X : ndarray of shape (n_kept, 20, 22)
+    Y : ndarray of shape (n_kept, 20, 3)
+        ``truth − kinect`` in the Kinect frame's body frame, cm.
+    kept : ndarray of shape (n_frames,) of bool
+    """
+    cm = np.nan_to_num(pair.kinect) * CM_PER_M
+    missing = missing_mask(pair.kinect, pair.tracking)
+    kept = ~lost_frames(pair.kinect, pair.tracking, min_present)
+    filled = np.zeros_like(cm)
+    previous: FloatArray | None = None
+    for t in np.flatnonzero(kept):
+        filled[t] = fill_missing(cm[t], missing[t], previous)
+        previous = filled[t]
+    body, yaw, root = to_body(filled[kept])
+    x_n = retarget(body)
+    truth = rotate_yaw(pair.truth[kept] * CM_PER_M - root[:, None, :], -yaw)
+    y = truth - body
+    states = np.where(missing, 0, pair.tracking)[kept]
+    return features(x_n, states, sensor_direction(yaw, root)), np.asarray(y), np.asarray(kept)
+
+
+def correction_error(
+    predicted: FloatArray, truth: FloatArray, mask: NDArray[np.bool_]
+) -> tuple[float, FloatArray]:
+    """Thesis eq. 5.7–5.9: per-joint mean Euclidean distance (cm) over ``mask``, and its mean.
+
+    Returns
+    -------
+    error : float
+        Mean over joints of the per-joint errors.
+    per_joint : ndarray of shape (20,)
+    """
+    dist = np.linalg.norm(predicted - truth, axis=-1) * CM_PER_M
+    counts = mask.sum(axis=0)
+    per_joint = np.where(
+        counts > 0, np.where(mask, dist, 0.0).sum(axis=0) / np.maximum(counts, 1), np.nan
+    )
+    return float(np.nanmean(per_joint)), np.asarray(per_joint)
+
+
+def scored_mask(pair: SimulatedRecording) -> NDArray[np.bool_]:
+    """Joint-frames every method is scored on: those the raw Kinect input has a position for."""
+    return np.asarray(~missing_mask(pair.kinect, pair.tracking), dtype=np.bool_)
+
+
+def validate(
+    model: CorrectionModel, pairs: Iterable[SimulatedRecording], weights: EnergyWeights
+) -> float:
+    """Mean corrected error (cm) over the scored joint-frames of all pairs."""
+    corrector = model.corrector(weights)
+    preds, truths, masks = [], [], []
+    for pair in pairs:
+        out = corrector.correct_sequence(pair.kinect, pair.tracking, pair.timestamps)
+        preds.append(out.positions)
+        truths.append(pair.truth)
+        masks.append(scored_mask(pair))
+    error, _ = correction_error(
+        np.concatenate(preds), np.concatenate(truths), np.concatenate(masks)
+    )
+    return error
+
+
+def train_model(
+    pairs: Sequence[SimulatedRecording],
+    *,
+    validation: Sequence[SimulatedRecording] = (),
+    n_inducing: int = 128,
+    n_hyper: int = 300,
+    weights: EnergyWeights | None = None,
+    temporal_units: Sequence[float] = TEMPORAL_UNITS,
+    reliability_units: Sequence[float] = RELIABILITY_UNITS,
+    seed: int = 0,
+    progress: bool = False,
+    info: dict[str, Any] | None = None,
+    log: Callable[[str], None] | None = None,
+) -> CorrectionModel:
+    """Fit the GP prior on ``pairs`` and choose the energy's length units on ``validation``.
+
+    Parameters
+    ----------
+    pairs : sequence of SimulatedRecording
+    validation : sequence of SimulatedRecording
+        Held-out pairs; without them the units of ``weights`` are kept.
+    n_inducing, n_hyper : int
+        See :class:`~worker.correction.gp.SparseGPPrior`.
+    weights : EnergyWeights, optional
+    temporal_units, reliability_units : sequence of float
+        Candidate values of ``temporal_unit_cm`` and ``reliability_unit_cm`` (every pair tried).
+    info : dict, optional
+        Extra provenance stored in the model (sources, split).
+
+    Raises
+    ------
+    MotionError
+        Too few training pairs.
+    """
+    if not pairs:
+        raise MotionError("no training pairs")
+    xs, ys = [], []
+    for pair in progress_bar(pairs, "building training pairs", enabled=progress):
+        x, y, _ = pair_features(pair)
+        xs.append(x)
+        ys.append(y)
+    X, Y = np.concatenate(xs), np.concatenate(ys)
+    if X.shape[0] < 2 * n_inducing:
+        raise MotionError(
+            f"{X.shape[0]} usable training frames; at least {2 * n_inducing} are needed"
+        )
+    prior = SparseGPPrior(
+        n_inducing=n_inducing, n_hyper=n_hyper, random_state=seed, progress=progress
+    ).fit(X, Y)
+    base = weights or EnergyWeights()
+    model = CorrectionModel(prior, base)
+    scores: dict[str, float] = {}
+    if validation:
+        grid = [(ut, ur) for ut in temporal_units for ur in reliability_units]
+        for ut, ur in progress_bar(grid, "choosing the energy units", enabled=progress):
+            key = f"T{ut:g}_R{ur:g}"
+            trial = replace(base, temporal_unit_cm=ut, reliability_unit_cm=ur)
+            scores[key] = round(validate(model, validation, trial), 4)
+            if log is not None:
+                log(f"units {key} cm: validation error {scores[key]} cm")
+        best = min(grid, key=lambda g: scores[f"T{g[0]:g}_R{g[1]:g}"])
+        model.weights = replace(base, temporal_unit_cm=best[0], reliability_unit_cm=best[1])
+    model.training = {
+        **(info or {}),
+        "pairs": len(pairs),
+        "frames": int(X.shape[0]),
+        "n_inducing": n_inducing,
+        "n_hyper": n_hyper,
+        "validation_pairs": len(validation),
+        "validation_error_cm_by_units": scores,
+        "weights": model.weights.as_dict(),
+    }
+    return model

@@ -1,0 +1,87 @@
+"""``synthesis``: variants of a motion, learnt from example clips (the SLFM of thesis Ch. 4).
+
+The examples are clips of the library (by id) and/or uploaded BVH files; the result is
+``variant_000.bvh`` … on the examples' own skeleton, and ``report.json``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from motion.errors import MotionError
+from worker.jobs.context import TaskContext
+from worker.jobs.errors import PermanentTaskError
+from worker.jobs.registry import REGISTRY
+from worker.jobs.tasks.uploads import check_upload_path, resolve_upload
+
+
+class SynthesisParameters(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    clip_ids: list[int] = Field(default_factory=list, max_length=100, description="Library clips")
+    uploads: list[str] = Field(
+        default_factory=list, max_length=100, description="BVH files under DATA_DIR/uploads"
+    )
+    variants: int = Field(5, ge=1, le=200)
+    seconds: float = Field(5.0, gt=0.0, le=120.0, description="Length of each variant")
+    seed: int = Field(0, ge=0, le=2**32 - 1)
+
+    @field_validator("uploads")
+    @classmethod
+    def _inside_uploads(cls, value: list[str]) -> list[str]:
+        return [check_upload_path(item) for item in value]
+
+    @model_validator(mode="after")
+    def _two_examples(self) -> SynthesisParameters:
+        if len(self.clip_ids) + len(self.uploads) < 2:
+            raise ValueError("name at least two example clips in 'clip_ids' and 'uploads'")
+        return self
+
+
+def _library_sources(ctx: TaskContext, ids: list[int]) -> list[Path]:
+    if not ids:
+        return []
+    from indexer.bundle import IndexBundle
+
+    with IndexBundle.open(ctx.index_dir) as bundle:
+        try:
+            records = [bundle.clip(i) for i in ids]
+        except MotionError as exc:
+            raise PermanentTaskError(str(exc)) from exc
+    paths = [Path(r.source_path) for r in records]
+    for path in paths:
+        if path.suffix.lower() != ".bvh" or not path.is_file():
+            raise PermanentTaskError(f"clip source {path} is not a BVH file on this worker")
+    return paths
+
+
+@REGISTRY.task("synthesis", parameters=SynthesisParameters, time_limit_s=1800, max_attempts=2)
+def synthesis(ctx: TaskContext, params: SynthesisParameters) -> dict[str, Any]:
+    """Train on the examples and sample the variants."""
+    from worker.synthesis.api import synthesise
+
+    clips = _library_sources(ctx, params.clip_ids)
+    clips += [resolve_upload(ctx, item) for item in params.uploads]
+    try:
+        paths = synthesise(
+            clips=clips,
+            variants=params.variants,
+            seconds=params.seconds,
+            seed=params.seed,
+            out_dir=ctx.output_dir,
+            progress=lambda stage, fraction: ctx.progress(fraction, stage),
+        )
+    except MotionError as exc:
+        raise PermanentTaskError(f"{exc.kind}: {exc}") from exc
+    report = {
+        "examples": [str(p) for p in clips],
+        "variants": [p.name for p in paths],
+        "seconds": params.seconds,
+        "seed": params.seed,
+    }
+    (ctx.output_dir / "report.json").write_text(json.dumps(report, indent=2), encoding="utf-8")
+    return {"variants": len(paths)}

@@ -1,0 +1,109 @@
+"""Entry points a job task (or the CLI) calls: train, sample, and both in one go."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from motion.formats.bvh import read_bvh, write_bvh
+from worker.synthesis.errors import SynthesisError
+from worker.synthesis.model import MotionSynthesisModel
+
+Progress = Callable[[str, float], None]
+
+
+def train(
+    *,
+    clips: list[Path],
+    model_out: Path | None = None,
+    seed: int = 0,
+    progress: Progress | None = None,
+    params: dict[str, Any] | None = None,
+) -> MotionSynthesisModel:
+    """Read the clips, fit a model (``params``: constructor overrides), optionally save it.
+
+    Raises
+    ------
+    MotionError
+        Unreadable clips (with file and line), fewer than two clips, short clips, clips on
+        different skeletons.
+    """
+    read = [read_bvh(path) for path in clips]
+    model = MotionSynthesisModel(**{"random_state": seed, **(params or {})}).fit(
+        read, [str(p) for p in clips], progress=progress
+    )
+    if model_out is not None:
+        model.save(model_out)
+    return model
+
+
+def sample_variants(
+    *,
+    model: MotionSynthesisModel,
+    variants: int,
+    seconds: float,
+    seed: int,
+    out_dir: Path,
+    progress: Progress | None = None,
+    compact: bool = False,
+) -> list[Path]:
+    """Write ``variants`` BVH files of ``seconds`` each to ``out_dir``; variant i is a function
+    of ``(seed, i)`` only."""
+    if variants < 1:
+        raise SynthesisError(f"variants must be at least 1, got {variants}")
+    fps = 1.0 / model.structure_.frame_time
+    n_frames = round(seconds * fps)
+    if n_frames < 4:
+        raise SynthesisError(f"{seconds} s is {n_frames} frames; a variant needs at least 4")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for i in range(variants):
+        clip = model.sample(n_frames, np.random.default_rng([seed, i]), compact=compact)
+        paths.append(write_bvh(clip, out_dir / f"variant_{i:03d}.bvh"))
+        if progress is not None:
+            progress("sampling", (i + 1) / variants)
+    return paths
+
+
+def synthesise(
+    *,
+    clips: list[Path],
+    variants: int,
+    seconds: float,
+    seed: int,
+    out_dir: Path,
+    progress: Progress | None = None,
+    params: dict[str, Any] | None = None,
+) -> list[Path]:
+    """Train on ``clips`` and write ``variants`` variants of ``seconds`` seconds to ``out_dir``.
+
+    Parameters
+    ----------
+    clips : list of Path
+        At least two BVH files on one skeleton.
+    variants : int
+    seconds : float
+    seed : int
+    out_dir : Path
+    progress : callable, optional
+        ``progress(stage, fraction)``; training reports ``fitting <unit>``, then ``sampling``.
+    params : dict, optional
+        Overrides of :class:`MotionSynthesisModel`'s constructor parameters.
+
+    Returns
+    -------
+    list of Path
+        The written BVH files, ``variant_000.bvh`` onwards.
+    """
+    model = train(clips=clips, seed=seed, progress=progress, params=params)
+    return sample_variants(
+        model=model,
+        variants=variants,
+        seconds=seconds,
+        seed=seed,
+        out_dir=out_dir,
+        progress=progress,
+    )

@@ -1,0 +1,162 @@
+"""``mocap bench synthesis``: training time and sampling time per synthesised second (medians),
+beside baselines measured in the same process:
+
+- the exact SLFM against the VFE (inducing-point) SLFM on one real conditional (the left hip's
+  ``t > 3`` model, the same 300 rows for both, held-out rows scored): fit time and held-out log
+  predictive density per row;
+- one objective-and-gradient evaluation, exact and VFE, at several training-set sizes (the
+  measurement behind ``exact_max``);
+- the thesis's figure (0.14–0.17 s per synthesised second on a 2008 desktop) as a reference.
+
+Everything runs with one BLAS thread (see :meth:`MotionSynthesisModel.fit`).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from motion.formats.bvh import read_bvh
+from worker.synthesis.model import MotionSynthesisModel
+from worker.synthesis.slfm import SLFM, FloatArray, exact_objective, vfe_objective
+
+THESIS_S_PER_SYNTH_SECOND = (0.14, 0.17)
+
+
+def _median_time(fn: Any, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        began = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - began)
+    return float(np.median(times))
+
+
+def crossover(
+    sizes: tuple[int, ...] = (50, 100, 150, 200, 300, 400),
+    *,
+    n_in: int = 30,
+    n_inducing: int = 60,
+    repeats: int = 3,
+) -> list[dict[str, float]]:
+    """Seconds per objective+gradient, exact and VFE, at several training-set sizes."""
+    rng = np.random.default_rng(0)
+    rows = []
+    for n in sizes:
+        X = rng.normal(size=(n, n_in))
+        Y = np.sin(X[:, :3]) + 0.1 * rng.normal(size=(n, 3))
+        params = SLFM()._initial(X, Y)
+        Z = X[: min(n_inducing, n)]
+        rows.append(
+            {
+                "n": n,
+                "exact_s": _median_time(partial(exact_objective, params, X, Y), repeats),
+                "vfe_s": _median_time(partial(vfe_objective, params, X, Y, Z), repeats),
+            }
+        )
+    return rows
+
+
+def _log_density(model: SLFM, X: FloatArray, Y: FloatArray) -> float:
+    """Mean log predictive density of the rows of ``Y`` (nats per row)."""
+    mean, cov = model.predict(X, return_cov=True)
+    assert isinstance(cov, np.ndarray)
+    total = 0.0
+    for i in range(Y.shape[0]):
+        chol = np.linalg.cholesky(cov[i])
+        z = np.linalg.solve(chol, Y[i] - mean[i])
+        total += -0.5 * float(z @ z) - float(np.log(np.diag(chol)).sum())
+        total -= 0.5 * Y.shape[1] * math.log(2 * math.pi)
+    return float(total / Y.shape[0])
+
+
+def exact_vs_vfe(
+    model: MotionSynthesisModel, clips: list[Any], names: list[str], *, rows: int = 300
+) -> dict[str, Any]:
+    """Exact and VFE SLFM on the same ``rows`` rows of one real conditional, scored held out."""
+    s, units, _, starts, frames = model.training_frames(clips, names)
+    hip = s.joints[int(s.legs[0, 0])].name
+    unit = next(u for u in units if u.name == hip)
+    X, Y = model.conditional_rows(frames, starts, unit, 4)
+    order = np.random.default_rng(0).permutation(X.shape[0])
+    train, test = order[:rows], order[rows : 2 * rows]
+    out: dict[str, Any] = {"unit": f"{hip}/4", "train_rows": int(train.size)}
+    out["test_rows"] = int(test.size)
+    out["inputs"] = int(X.shape[1])
+    for name, slfm in (
+        ("exact", SLFM(exact_max=10**9, max_iter=model.max_iter)),
+        (
+            "vfe",
+            SLFM(
+                exact_max=0,
+                n_inducing=model.n_inducing,
+                max_opt_rows=None,
+                max_iter=model.max_iter,
+            ),
+        ),
+    ):
+        slfm.min_inv_lengthscale = model.min_inv_lengthscale
+        began = time.perf_counter()
+        slfm.fit(X[train], Y[train])
+        fit_s = time.perf_counter() - began
+        out[name] = {
+            "fit_s": fit_s,
+            "heldout_log_density_per_row": _log_density(slfm, X[test], Y[test]),
+            "train_objective": slfm.log_marginal_likelihood_,
+        }
+    out["vfe_speedup"] = out["exact"]["fit_s"] / out["vfe"]["fit_s"]
+    return out
+
+
+def bench(
+    clips: list[Path], *, seconds: float = 10.0, repeats: int = 5, train_repeats: int = 3
+) -> dict[str, Any]:
+    """Train ``train_repeats`` times on ``clips`` and time ``repeats`` variants of ``seconds``;
+    report the medians, the baselines and the machine."""
+    read = [read_bvh(p) for p in clips]
+    names = [str(p) for p in clips]
+    load_before = os.getloadavg()
+    with threadpool_limits(limits=1):
+        train_times = []
+        model = MotionSynthesisModel()
+        for _ in range(train_repeats):
+            began = time.perf_counter()
+            model = MotionSynthesisModel().fit(read, names)
+            train_times.append(time.perf_counter() - began)
+        n_frames = round(seconds / model.structure_.frame_time)
+        model.sample(8, np.random.default_rng(0))  # compile
+        per = []
+        for k in range(repeats):
+            t0 = time.perf_counter()
+            model.sample(n_frames, np.random.default_rng(k))
+            per.append((time.perf_counter() - t0) / (n_frames * model.structure_.frame_time))
+        baseline = exact_vs_vfe(model, read, names)
+        cross = crossover()
+    return {
+        "cores": os.cpu_count(),
+        "load_average_1_5_15_before": [round(v, 2) for v in load_before],
+        "load_average_1_5_15_after": [round(v, 2) for v in os.getloadavg()],
+        "blas_threads": 1,
+        "training_clips": len(read),
+        "training_frames": model.n_training_frames_,
+        "train_s": float(np.median(train_times)),
+        "train_s_runs": [round(t, 2) for t in train_times],
+        "s_per_synth_second": float(np.median(per)),
+        "s_per_synth_second_max": float(np.max(per)),
+        "variant_seconds": seconds,
+        "sample_repeats": repeats,
+        "thesis_s_per_synth_second": list(THESIS_S_PER_SYNTH_SECOND),
+        "speedup_over_thesis": THESIS_S_PER_SYNTH_SECOND[0] / float(np.median(per)),
+        "baseline_exact_vs_vfe": baseline,
+        "exact_vs_vfe_objective_s": cross,
+        "exact_max": model.exact_max,
+        "n_inducing": model.n_inducing,
+        "max_opt_rows": model.max_opt_rows,
+    }

@@ -1,0 +1,960 @@
+"""The synthesis model of thesis §4.2–4.4: an SLFM per joint and time slice, sampled frame by frame.
+
+Units. Every modelled joint is a unit with three outputs (its SCF); the root is two units, its pose
+``(height, tilt)`` (four outputs) and its motion ``(dx, dz, dyaw)`` (three outputs). A joint's
+parent set is ``J_p = A ∪ {j}`` (its ancestors in its own partition and itself); for the root,
+``J_p`` is the root. With ``F(t)`` the frame vector (:meth:`FrameData.frame_vectors`), eq. 4.2 is
+
+- frame 1: ``P(j | SCF of A at 1)``; a unit without ancestors is drawn from the mean and standard
+  deviation of the (aligned) first training frames;
+- frame 2: ``P(j | SCF of J_p at 1)``;
+- frame 3: ``P(j | SCF of J_p at 2 and 1, velocity of J_p at 2)``;
+- later: ``P(j | SCF and velocity of J_p at t−1 and t−2)``; with ``couple_root`` (default) a joint
+  also sees the root's pose and motion at t−1, and the root sees the SCF of the five partition
+  roots at t−1 (without it the five partitions and the root are independent chains and the legs
+  drift out of phase). The root units also see the heading at t−1 relative to the start, so a
+  small bias of dyaw does not integrate into a turn.
+
+Sampling evaluates, frame after frame, every ``t > 3`` SLFM's function and adds output noise
+scaled by ``noise_scale``. The function is the posterior mean (``function_scale=0``, default) or,
+per variant, a draw of the whitened inducing values from their posterior scaled towards the mean
+(``function_scale`` in (0, 1]): with 1, each frame's draw has the model's full predictive
+distribution and a variant keeps one consistent "style". The loop is compiled with numba.
+
+Gait-phase clock: the t > 3 conditionals also see ``(cos φ, sin φ, tempo)`` of a linear phase
+fitted to each training clip's dominant cycle (:func:`gait_phase`); when sampling, the clock runs
+at a tempo drawn within the training range, an exogenous driver that keeps the step cycle from
+decaying towards the mean pose.
+
+Acceptance test (label-free, from the training clips' own statistics): the mean horizontal root
+speed over every 1-s window (step 0.5 s) of a sampled variant must lie within the range of the
+training clips' 1-s window speeds widened by ``accept_margin`` (10 %) on either side; a variant
+outside it is discarded and drawn again from the same generator, at most ``accept_retries``
+times (then the draw closest to the range is kept). It catches the "damped gait" variants whose
+pace decays towards a walk (see docs/synthesis.md).
+"""
+
+from __future__ import annotations
+
+import time
+import zipfile
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numba
+import numpy as np
+from scipy.spatial.transform import Rotation
+from threadpoolctl import threadpool_limits
+
+from indexer.model_io import load_bundle, save_bundle
+from motion.clip import BvhClip, FloatArray
+from worker.synthesis.errors import ModelFileError
+from worker.synthesis.representation import (
+    FrameData,
+    IntArray,
+    Structure,
+    _ry,
+    build_structure,
+    compact_clip,
+    expmap_matrix,
+    fk_frame,
+    represent,
+    to_clip,
+)
+from worker.synthesis.slfm import SLFM
+
+MODEL_FORMAT = "mocap-synthesis-slfm"
+MODEL_VERSION = 2
+Progress = Callable[[str, float], None]
+"""``progress(stage, fraction)`` callback."""
+
+
+@dataclass
+class UnitSpec:
+    """Which slots of F(t) a unit writes and reads (indices into the frame vector)."""
+
+    name: str
+    out: IntArray
+    own: IntArray
+    anc: IntArray
+    vel: IntArray
+    couple: IntArray
+    heading: IntArray
+    phase: IntArray
+
+    def inputs(
+        self, stage: int, couple: bool, phase_weight: float = 0.0
+    ) -> tuple[IntArray, IntArray]:
+        """Indices into F(t−1) and F(t−2) (stage 4: t > 3, 3: t = 3, 2: t = 2).
+
+        With ``phase_weight`` w > 0 the stage-4 inputs also hold the gait phase ``(cos, sin)``
+        at t−1, repeated so that it carries about the fraction w of the squared input distance
+        (the inputs are standardised and the kernel is isotropic).
+        """
+        empty = np.zeros(0, dtype=np.int64)
+        if stage == 4:
+            extra = [self.couple] if couple else []
+            lag1 = np.concatenate([self.own, self.vel, *extra, self.heading])
+            lag2 = np.concatenate([self.own, self.vel])
+            if phase_weight > 0:
+                n_other = lag1.size + lag2.size
+                repeats = max(1, round(phase_weight / (1.0 - phase_weight) * n_other / 2))
+                lag1 = np.concatenate([lag1, np.tile(self.phase, repeats)])
+            return lag1, lag2
+        if stage == 3:
+            return np.concatenate([self.own, self.vel]), self.own
+        return self.own, empty
+
+
+def _layout(s: Structure) -> tuple[int, list[UnitSpec]]:
+    jm = s.n_modelled
+    rp = 6 * jm + np.arange(4)
+    rm = 6 * jm + 4 + np.arange(3)
+    partition_roots = [k for k in range(jm) if not s.ancestors[k]]
+    roots_scf = np.concatenate([3 * k + np.arange(3) for k in partition_roots]).astype(np.int64)
+    heading = np.array([6 * jm + 7], dtype=np.int64)
+    phase = np.array([6 * jm + 8, 6 * jm + 9, 6 * jm + 10], dtype=np.int64)
+    none = np.zeros(0, np.int64)
+    units = [
+        UnitSpec("root_pose", rp, rp, none, rm, roots_scf, heading, phase),
+        UnitSpec("root_motion", rm, rp, none, rm, roots_scf, heading, phase),
+    ]
+    for k in range(jm):
+        jp = [*s.ancestors[k], k]
+        own = np.concatenate([3 * a + np.arange(3) for a in jp]).astype(np.int64)
+        anc = (
+            np.concatenate([3 * a + np.arange(3) for a in s.ancestors[k]]).astype(np.int64)
+            if s.ancestors[k]
+            else np.zeros(0, np.int64)
+        )
+        units.append(
+            UnitSpec(
+                s.joints[int(s.modelled[k])].name,
+                (3 * k + np.arange(3)).astype(np.int64),
+                own,
+                anc,
+                3 * jm + own,
+                np.concatenate([rp, rm]).astype(np.int64),
+                none,
+                phase,
+            )
+        )
+    return 6 * jm + 11, units
+
+
+def gait_phase(frames: list[FloatArray], cols: IntArray) -> tuple[FloatArray, FloatArray]:
+    """A linear gait phase per clip: tempo (rad/frame) and phase at frame 0.
+
+    The first two principal components of the standardised joint rotations over all training
+    frames span the dominant cycle; the angle ``atan2(pc2, pc1)``, unwrapped, is fitted by a
+    line per clip (least squares), so the phase advances at a constant tempo, like the clock
+    that drives sampling.
+    """
+    allf = np.concatenate([f[:, cols] for f in frames])
+    mean = allf.mean(0)
+    sd = np.where(allf.std(0) > 1e-9, allf.std(0), 1.0)
+    _, _, vt = np.linalg.svd((allf - mean) / sd, full_matrices=False)
+    tempo, offset = [], []
+    for f in frames:
+        z = ((f[:, cols] - mean) / sd) @ vt[:2].T
+        angle = np.unwrap(np.arctan2(z[:, 1], z[:, 0]))
+        slope, icpt = np.polyfit(np.arange(angle.size, dtype=np.float64), angle, 1)
+        tempo.append(slope)
+        offset.append(icpt)
+    return np.asarray(tempo), np.asarray(offset)
+
+
+def align_starts(frames: list[FloatArray], scf_cols: IntArray, window: int) -> list[int]:
+    """Start frame per clip so that the first poses agree (phase alignment).
+
+    Every frame among the first ``window`` of every clip is a candidate reference pose; the one
+    whose summed distance to its nearest frame in each clip is smallest wins, and each clip
+    starts at its frame nearest to it.
+    """
+    heads = [f[: max(1, min(window, f.shape[0] - 4)), scf_cols] for f in frames]
+    cands = np.concatenate(heads)
+    best_cost, best = np.inf, [0] * len(frames)
+    for ref in cands:
+        cost, starts = 0.0, []
+        for h in heads:
+            d = np.linalg.norm(h - ref, axis=1)
+            starts.append(int(np.argmin(d)))
+            cost += float(d.min())
+        if cost < best_cost:
+            best_cost, best = cost, starts
+    return best
+
+
+@numba.njit(cache=True)
+def _sample_loop(
+    frames: FloatArray,
+    start: int,
+    in_idx: IntArray,
+    in_off: IntArray,
+    x_mean: FloatArray,
+    x_scale: FloatArray,
+    z_flat: FloatArray,
+    z_off: IntArray,
+    n_ind: IntArray,
+    theta: FloatArray,
+    phi_flat: FloatArray,
+    beta_flat: FloatArray,
+    beta_off: IntArray,
+    out_idx: IntArray,
+    out_off: IntArray,
+    y_mean: FloatArray,
+    y_scale: FloatArray,
+    noise_sd: FloatArray,
+    xi: FloatArray,
+    n_latent: int,
+    modelled: IntArray,
+    mean_rot: FloatArray,
+    tilt_mean: FloatArray,
+    subtree: IntArray,
+    parents: IntArray,
+    offsets: FloatArray,
+    local: FloatArray,
+    yaw: FloatArray,
+    root_pos: FloatArray,
+    root_rot: FloatArray,
+    world_r: FloatArray,
+    world_p: FloatArray,
+    prev_p: FloatArray,
+) -> None:  # pragma: no cover - jitted
+    n_frames, width = frames.shape
+    jm = modelled.shape[0]
+    rp0 = 6 * jm
+    lag = np.empty(2 * width)
+    lat = np.empty(n_latent)
+    for t in range(start, n_frames):
+        lag[:width] = frames[t - 1]
+        lag[width:] = frames[t - 2]
+        for u in range(in_off.shape[0] - 1):
+            a, b = in_off[u], in_off[u + 1]
+            n_in = b - a
+            x = np.empty(n_in)
+            for i in range(n_in):
+                x[i] = (lag[in_idx[a + i]] - x_mean[a + i]) / x_scale[a + i]
+            m_count = n_ind[u]
+            zo = z_off[u]
+            bo = beta_off[u]
+            for p in range(n_latent):
+                lat[p] = 0.0
+            for m in range(m_count):
+                d2 = 0.0
+                for i in range(n_in):
+                    diff = x[i] - z_flat[zo + m * n_in + i]
+                    d2 += diff * diff
+                for p in range(n_latent):
+                    k = theta[u, p, 0] * np.exp(-0.5 * theta[u, p, 1] * d2) + theta[u, p, 2]
+                    lat[p] += beta_flat[bo + p * m_count + m] * k
+            oa, ob = out_off[u], out_off[u + 1]
+            for d in range(ob - oa):
+                f = 0.0
+                for p in range(n_latent):
+                    f += phi_flat[(oa + d) * n_latent + p] * lat[p]
+                f += noise_sd[oa + d] * xi[t, oa + d]
+                frames[t, out_idx[oa + d]] = y_mean[oa + d] + y_scale[oa + d] * f
+        # Root: integrate the motion in the previous heading frame.
+        dx, dz, dyaw = frames[t, rp0 + 4], frames[t, rp0 + 5], frames[t, rp0 + 6]
+        c, s = np.cos(yaw[t - 1]), np.sin(yaw[t - 1])
+        root_pos[t, 0] = root_pos[t - 1, 0] + c * dx + s * dz
+        root_pos[t, 2] = root_pos[t - 1, 2] - s * dx + c * dz
+        root_pos[t, 1] = frames[t, rp0]
+        yaw[t] = yaw[t - 1] + dyaw
+        frames[t, rp0 + 7] = yaw[t] - yaw[0]
+        c, s = np.cos(yaw[t]), np.sin(yaw[t])
+        ry = np.eye(3)
+        ry[0, 0], ry[0, 2], ry[2, 0], ry[2, 2] = c, s, -s, c
+        root_rot[t] = ry @ tilt_mean @ expmap_matrix(frames[t, rp0 + 1 : rp0 + 4].copy())
+        for k in range(jm):
+            j = modelled[k]
+            local[t, j] = mean_rot[j] @ expmap_matrix(frames[t, 3 * k : 3 * k + 3].copy())
+        for k in range(jm):
+            prev_p[k] = world_p[modelled[k]]
+        fk_frame(subtree, parents, offsets, local[t], root_rot[t], root_pos[t], world_r, world_p)
+        for k in range(jm):
+            j = modelled[k]
+            v = world_p[j] - prev_p[k]
+            frames[t, 3 * jm + 3 * k] = c * v[0] - s * v[2]
+            frames[t, 3 * jm + 3 * k + 1] = v[1]
+            frames[t, 3 * jm + 3 * k + 2] = s * v[0] + c * v[2]
+
+
+@dataclass
+class Motion:
+    """A synthesised motion before export: local rotations and the pelvis's world transform."""
+
+    local: FloatArray
+    root_rot: FloatArray
+    root_pos: FloatArray
+    frames: FloatArray
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.local.shape[0])
+
+
+class MotionSynthesisModel:
+    """Variation synthesis from a few example clips (thesis Ch. 4), scikit-learn style.
+
+    Parameters
+    ----------
+    n_latent : int
+        Latent GPs per SLFM.
+    exact_max : int
+        Training sets up to this size use the exact marginal likelihood, larger ones VFE.
+    n_inducing : int
+        Inducing inputs of the sparse SLFMs.
+    max_opt_rows : int or None
+        Rows used to optimise the hyper-parameters of a sparse SLFM (all rows for its posterior).
+    max_iter : int
+        L-BFGS-B iterations per SLFM.
+    min_inv_lengthscale : float
+        Lower bound of θ1 times the input dimension (standardised inputs): the squared
+        length-scale is at most ``n_in / min_inv_lengthscale``, so far from the data a
+        prediction reverts to the mean instead of extrapolating (0: no bound).
+    couple_root : bool
+        Let joints see the root, and the root the partition roots (see the module docstring).
+    noise_scale : float
+        Scale of the per-frame output noise when sampling (1: the learned noise).
+    function_scale : float
+        How far each variant's t > 3 functions are drawn from the posterior mean function
+        (1: a full posterior draw per variant, 0: the mean function, the variation then comes
+        from the start frames and the per-frame noise). Measured on Bandai-Namco run_normal:
+        1 gave class_kept 0.8–0.94, 0 gave 1.0 with variation still 1.8× the training clips'.
+    smooth_frames : float
+        Standard deviation (frames) of the Gaussian blending applied to the sampled SCF and root
+        channels before export (0: none); the per-frame noise is white and would be jerky.
+    heading_envelope : bool
+        After sampling, remove the part of the slowly varying heading (Gaussian, σ 0.5 s) that
+        lies outside the largest heading change of the training clips, so a straight walk does
+        not become a turn through accumulated dyaw.
+    align_window_s : float
+        How far into each clip the start-pose alignment may look, in seconds.
+    n_restarts : int
+        Fits per sparse SLFM, keeping the highest VFE bound (see :class:`SLFM`).
+    phase_weight : float
+        Share of the squared input distance of every t > 3 conditional carried by the gait-phase
+        clock ``(cos, sin, tempo)`` (0: no clock; see :func:`gait_phase` and docs/synthesis.md).
+    accept_margin : float
+        Relative widening of the training clips' range of 1-s window root speeds within which a
+        sampled variant's window speeds must lie (see the module docstring).
+    accept_retries : int
+        Redraws allowed per variant when it fails the acceptance test (0: no test).
+    random_state : int
+
+    Attributes
+    ----------
+    structure_ : Structure
+    units_ : list of UnitSpec
+    width_ : int
+        Length of the frame vector F(t).
+    models_ : dict of str to SLFM
+        Keys ``"<unit>/<stage>"`` with stage 1–4.
+    start_mean_, start_std_ : dict of str to ndarray
+        Frame-1 statistics of units without ancestors.
+    starts_ : list of int
+        Aligned start frame of every training clip.
+    train_seconds_ : float
+    n_training_frames_ : int
+    heading_range_ : float
+        Largest |heading − heading at the aligned start| over the training frames (radians).
+    phase_tempo_, phase_start_ : ndarray
+        Per training clip: tempo of the linear gait phase (rad/frame) and its phase at the
+        aligned start.
+    speed_range_ : tuple of float
+        Smallest and largest mean root speed (cm/s) over the 1-s windows of the training clips.
+    """
+
+    def __init__(
+        self,
+        *,
+        n_latent: int = 3,
+        exact_max: int = 100,
+        n_inducing: int = 60,
+        max_opt_rows: int | None = 300,
+        max_iter: int = 60,
+        min_inv_lengthscale: float = 0.1,
+        couple_root: bool = True,
+        noise_scale: float = 1.0,
+        function_scale: float = 0.0,
+        smooth_frames: float = 2.0,
+        heading_envelope: bool = True,
+        align_window_s: float = 1.5,
+        inducing: str = "kmeans++",
+        n_restarts: int = 1,
+        phase_weight: float = 0.25,
+        accept_margin: float = 0.1,
+        accept_retries: int = 5,
+        random_state: int = 0,
+    ) -> None:
+        self.inducing = inducing
+        self.accept_margin = accept_margin
+        self.n_restarts = n_restarts
+        self.phase_weight = phase_weight
+        self.accept_retries = accept_retries
+        self.n_latent = n_latent
+        self.exact_max = exact_max
+        self.n_inducing = n_inducing
+        self.max_opt_rows = max_opt_rows
+        self.max_iter = max_iter
+        self.min_inv_lengthscale = min_inv_lengthscale
+        self.couple_root = couple_root
+        self.noise_scale = noise_scale
+        self.smooth_frames = smooth_frames
+        self.function_scale = function_scale
+        self.heading_envelope = heading_envelope
+        self.align_window_s = align_window_s
+        self.random_state = random_state
+
+    def _slfm(self) -> SLFM:
+        return SLFM(
+            self.n_latent,
+            exact_max=self.exact_max,
+            n_inducing=self.n_inducing,
+            max_opt_rows=self.max_opt_rows,
+            max_iter=self.max_iter,
+            min_inv_lengthscale=self.min_inv_lengthscale,
+            inducing=self.inducing,
+            n_restarts=self.n_restarts,
+            random_state=self.random_state,
+        )
+
+    def fit(
+        self,
+        clips: Sequence[BvhClip],
+        names: Sequence[str] | None = None,
+        *,
+        progress: Progress | None = None,
+    ) -> MotionSynthesisModel:
+        """Learn every conditional of eq. 4.2 from the training clips.
+
+        Parameters
+        ----------
+        clips : sequence of BvhClip
+            At least two clips on one skeleton, at one frame rate.
+        names : sequence of str, optional
+            Names for error messages (file paths).
+        progress : callable, optional
+            ``progress(stage, fraction)``.
+
+        Returns
+        -------
+        self
+        """
+        # The matrices are small (≤ a few hundred rows): one BLAS thread is fastest, and several
+        # on a shared 2-core machine oversubscribe it (measured: walk_normal training 859 s with
+        # OpenBLAS's 2 threads at load 7, against ~40 s with one).
+        with threadpool_limits(limits=1):
+            return self._fit(clips, names, progress)
+
+    def training_frames(
+        self, clips: Sequence[BvhClip], names: Sequence[str] | None = None
+    ) -> tuple[Structure, list[UnitSpec], int, list[int], list[FloatArray]]:
+        """Structure, units, frame width, aligned starts and frame vectors of training clips."""
+        clip_list = list(clips)
+        label = list(names) if names is not None else [f"clip {i}" for i in range(len(clips))]
+        s = build_structure(clip_list, label)
+        width, units = _layout(s)
+        data: list[FrameData] = [represent(c, s) for c in clip_list]
+        frames = [d.frame_vectors() for d in data]
+        scf_cols = np.arange(3 * s.n_modelled, dtype=np.int64)
+        window = max(1, round(self.align_window_s / s.frame_time))
+        starts = align_starts(frames, scf_cols, window)
+        # Heading relative to the aligned start: lets the root units steer back (without it a
+        # tiny bias of dyaw integrates into a turn over a few seconds).
+        frames = [
+            np.concatenate([f, (d.yaw - d.yaw[st])[:, None]], axis=1)
+            for f, d, st in zip(frames, data, starts, strict=True)
+        ]
+        # The gait phase clock (cos, sin), see gait_phase; the t > 3 conditionals see it when
+        # phase_weight > 0.
+        tempo, offset = gait_phase(frames, scf_cols)
+        self.phase_tempo_ = tempo
+        self.phase_start_ = offset + tempo * np.asarray(starts, dtype=np.float64)
+        for k, f in enumerate(frames):
+            angle = offset[k] + tempo[k] * np.arange(f.shape[0])
+            clock = np.stack([np.cos(angle), np.sin(angle), np.full(angle.size, tempo[k])], 1)
+            frames[k] = np.concatenate([f, clock], axis=1)
+        return s, units, width, starts, frames
+
+    def conditional_rows(
+        self, frames: list[FloatArray], starts: list[int], unit: UnitSpec, stage: int
+    ) -> tuple[FloatArray, FloatArray]:
+        """Inputs (N, n_in) and outputs (N, 3 or 4) of one unit's stage-2/3/4 conditional."""
+        idx1, idx2 = unit.inputs(stage, self.couple_root, self.phase_weight)
+        xs, ys = [], []
+        for f, st in zip(frames, starts, strict=True):
+            rows = range(3, f.shape[0]) if stage == 4 else [st + stage - 1]
+            for t in rows:
+                lag2 = f[t - 2, idx2] if t >= 2 else np.zeros(idx2.size)
+                xs.append(np.concatenate([f[t - 1, idx1], lag2]))
+                ys.append(f[t, unit.out])
+        return np.asarray(xs), np.asarray(ys)
+
+    def _fit(
+        self,
+        clips: Sequence[BvhClip],
+        names: Sequence[str] | None,
+        progress: Progress | None,
+    ) -> MotionSynthesisModel:
+        began = time.perf_counter()
+        s, units, width, starts, frames = self.training_frames(clips, names)
+        self.structure_, self.units_, self.width_, self.starts_ = s, units, width, starts
+        self.models_: dict[str, SLFM] = {}
+        self.start_mean_: dict[str, FloatArray] = {}
+        self.start_std_: dict[str, FloatArray] = {}
+        total = len(units)
+        for n, unit in enumerate(units):
+            if progress is not None:
+                progress(f"fitting {unit.name}", n / total)
+            first = np.stack([f[st, unit.out] for f, st in zip(frames, starts, strict=True)])
+            if unit.anc.size == 0:
+                self.start_mean_[unit.name] = first.mean(0)
+                self.start_std_[unit.name] = first.std(0)
+            else:
+                x1 = np.stack([f[st, unit.anc] for f, st in zip(frames, starts, strict=True)])
+                self.models_[f"{unit.name}/1"] = self._slfm().fit(x1, first)
+            for stage in (2, 3, 4):
+                x, y = self.conditional_rows(frames, starts, unit, stage)
+                self.models_[f"{unit.name}/{stage}"] = self._slfm().fit(x, y)
+        if progress is not None:
+            progress("done", 1.0)
+        self.n_training_frames_ = int(sum(f.shape[0] for f in frames))
+        self.heading_range_ = float(max(np.abs(f[:, -1]).max() for f in frames))
+        speeds = np.concatenate([self.window_speeds(f) for f in frames])
+        self.speed_range_ = (float(speeds.min()), float(speeds.max()))
+        self.train_seconds_ = time.perf_counter() - began
+        self._pack()
+        return self
+
+    # --- sampling ---------------------------------------------------------------------------
+    def _pack(self) -> None:
+        """Flatten the t > 3 SLFMs for the compiled loop."""
+        self._mean_betas = [self.models_[f"{u.name}/4"].sample_function(None) for u in self.units_]
+        in_idx, x_mean, x_scale, z, theta, phi, out_idx = [], [], [], [], [], [], []
+        y_mean, y_scale, noise_sd, n_ind, in_off, z_off, out_off = [], [], [], [], [0], [0], [0]
+        for unit in self.units_:
+            m = self.models_[f"{unit.name}/4"]
+            idx1, idx2 = unit.inputs(4, self.couple_root, self.phase_weight)
+            in_idx.append(np.concatenate([idx1, idx2 + self.width_]))
+            in_off.append(in_off[-1] + in_idx[-1].size)
+            x_mean.append(m.x_mean_)
+            x_scale.append(m.x_scale_)
+            z.append(m.inducing_.ravel())
+            z_off.append(z_off[-1] + m.inducing_.size)
+            n_ind.append(m.inducing_.shape[0])
+            theta.append(m.params_.theta)
+            phi.append(m.params_.phi.ravel())
+            out_idx.append(unit.out)
+            out_off.append(out_off[-1] + unit.out.size)
+            y_mean.append(m.y_mean_)
+            y_scale.append(m.y_scale_)
+            noise_sd.append(np.sqrt(m.params_.noise))
+        self._packed = {
+            "in_idx": np.concatenate(in_idx).astype(np.int64),
+            "in_off": np.asarray(in_off, dtype=np.int64),
+            "x_mean": np.concatenate(x_mean),
+            "x_scale": np.concatenate(x_scale),
+            "z_flat": np.concatenate(z),
+            "z_off": np.asarray(z_off[:-1], dtype=np.int64),
+            "n_ind": np.asarray(n_ind, dtype=np.int64),
+            "theta": np.stack(theta),
+            "phi_flat": np.concatenate(phi),
+            "out_idx": np.concatenate(out_idx).astype(np.int64),
+            "out_off": np.asarray(out_off, dtype=np.int64),
+            "y_mean": np.concatenate(y_mean),
+            "y_scale": np.concatenate(y_scale),
+            "noise_sd": np.concatenate(noise_sd),
+        }
+
+    def _apply_frame(self, frames: FloatArray, t: int, motion: dict[str, FloatArray]) -> None:
+        """Integrate the root, rebuild local rotations, run FK and fill the velocities of t."""
+        s = self.structure_
+        jm = s.n_modelled
+        rp0 = 6 * jm
+        yaw, pos = motion["yaw"], motion["root_pos"]
+        if t > 0:
+            dx, dz, dyaw = frames[t, rp0 + 4 : rp0 + 7]
+            step = _ry(np.array(yaw[t - 1])) @ np.array([dx, 0.0, dz])
+            pos[t] = pos[t - 1] + step
+            yaw[t] = yaw[t - 1] + dyaw
+        frames[t, rp0 + 7] = yaw[t] - yaw[0]
+        pos[t, 1] = frames[t, rp0]
+        tilt = Rotation.from_rotvec(frames[t, rp0 + 1 : rp0 + 4]).as_matrix()
+        motion["root_rot"][t] = _ry(np.array(yaw[t])) @ s.tilt_mean @ tilt
+        rel = Rotation.from_rotvec(frames[t, : 3 * jm].reshape(jm, 3)).as_matrix()
+        motion["local"][t, s.modelled] = np.einsum("jab,jbc->jac", s.mean_rot[s.modelled], rel)
+        prev = motion["world_p"][s.modelled].copy()
+        fk_frame(
+            s.subtree,
+            s.parents,
+            s.offsets_cm,
+            motion["local"][t],
+            motion["root_rot"][t],
+            pos[t],
+            motion["world_r"],
+            motion["world_p"],
+        )
+        if t > 0:
+            v = motion["world_p"][s.modelled] - prev
+            frames[t, 3 * jm : 6 * jm] = (v @ _ry(np.array(yaw[t]))).ravel()
+
+    def sample_motion(self, n_frames: int, rng: np.random.Generator) -> Motion:
+        """One variant of ``n_frames`` frames (at least 4) in the model's representation."""
+        frames, motion = self._sample_start(n_frames, rng)
+        return self._sample_rest(frames, motion, rng)
+
+    def _sample_start(
+        self, n_frames: int, rng: np.random.Generator
+    ) -> tuple[FloatArray, dict[str, FloatArray]]:
+        """Frame vectors and kinematic state with the first three frames drawn."""
+        s = self.structure_
+        if n_frames < 4:
+            raise ValueError(f"a variant needs at least 4 frames, got {n_frames}")
+        width = self.width_
+        frames = np.zeros((n_frames, width))
+        n_joints = len(s.joints)
+        local = np.tile(s.mean_rot, (n_frames, 1, 1, 1))
+        motion: dict[str, FloatArray] = {
+            "local": local,
+            "root_rot": np.tile(np.eye(3), (n_frames, 1, 1)),
+            "root_pos": np.zeros((n_frames, 3)),
+            "yaw": np.zeros(n_frames),
+            "world_r": np.tile(np.eye(3), (n_joints, 1, 1)),
+            "world_p": np.zeros((n_joints, 3)),
+        }
+        # Frame 1: units without ancestors from the data statistics, the others given A(1),
+        # partition by partition from the top (units are in hierarchy order).
+        for unit in self.units_:
+            if unit.anc.size == 0:
+                draw = self.start_mean_[unit.name] + self.start_std_[unit.name] * (
+                    rng.standard_normal(unit.out.size) * self.noise_scale
+                )
+            else:
+                draw = self.models_[f"{unit.name}/1"].sample_y(
+                    frames[0, unit.anc][None], rng, scale=self.noise_scale
+                )[0]
+            frames[0, unit.out] = draw
+        self._apply_frame(frames, 0, motion)
+        for t, stage in ((1, 2), (2, 3)):
+            for unit in self.units_:
+                idx1, idx2 = unit.inputs(stage, self.couple_root)
+                x = np.concatenate([frames[t - 1, idx1], frames[t - 2, idx2] if t >= 2 else []])
+                model = self.models_[f"{unit.name}/{stage}"]
+                frames[t, unit.out] = model.sample_y(x[None], rng, scale=self.noise_scale)[0]
+            self._apply_frame(frames, t, motion)
+        return frames, motion
+
+    def _sample_rest(
+        self, frames: FloatArray, motion: dict[str, FloatArray], rng: np.random.Generator
+    ) -> Motion:
+        """Frames 4 onwards of a variant whose first three frames are drawn (in place)."""
+        s = self.structure_
+        n_frames, width = frames.shape
+        if self.function_scale > 0:
+            betas = [
+                self.models_[f"{u.name}/4"].sample_function(rng, scale=self.function_scale)
+                for u in self.units_
+            ]
+        else:
+            betas = self._mean_betas
+        xi = rng.standard_normal((n_frames, int(self._packed["out_off"][-1])))
+        xi *= self.noise_scale
+        if self.phase_weight > 0:
+            # The phase clock: a training clip's start phase, a tempo within the training range.
+            tempo = self.phase_tempo_
+            rate = float(np.clip(rng.normal(tempo.mean(), tempo.std()), tempo.min(), tempo.max()))
+            angle = self.phase_start_[rng.integers(tempo.size)] + rate * np.arange(n_frames)
+            frames[:, width - 3] = np.cos(angle)
+            frames[:, width - 2] = np.sin(angle)
+            frames[:, width - 1] = rate
+        k = self._packed
+        beta_flat = np.concatenate([b.ravel() for b in betas])
+        beta_off = np.concatenate([[0], np.cumsum([b.size for b in betas])[:-1]]).astype(np.int64)
+        _sample_loop(
+            frames,
+            3,
+            k["in_idx"],
+            k["in_off"],
+            k["x_mean"],
+            k["x_scale"],
+            k["z_flat"],
+            k["z_off"],
+            k["n_ind"],
+            k["theta"],
+            k["phi_flat"],
+            beta_flat,
+            beta_off,
+            k["out_idx"],
+            k["out_off"],
+            k["y_mean"],
+            k["y_scale"],
+            k["noise_sd"],
+            xi,
+            self.n_latent,
+            s.modelled,
+            s.mean_rot,
+            s.tilt_mean,
+            s.subtree,
+            s.parents,
+            s.offsets_cm,
+            motion["local"],
+            motion["yaw"],
+            motion["root_pos"],
+            motion["root_rot"],
+            motion["world_r"],
+            motion["world_p"],
+            np.zeros((s.n_modelled, 3)),
+        )
+        return Motion(
+            local=motion["local"],
+            root_rot=motion["root_rot"],
+            root_pos=motion["root_pos"],
+            frames=frames,
+        )
+
+    def motion_from_frames(self, frames: FloatArray) -> Motion:
+        """Rebuild local rotations and the integrated root path from frame vectors (T, width)."""
+        s = self.structure_
+        jm = s.n_modelled
+        rp0 = 6 * jm
+        n = frames.shape[0]
+        yaw = np.concatenate([[0.0], np.cumsum(frames[1:, rp0 + 6])])
+        step = np.einsum(
+            "fab,fb->fa",
+            _ry(yaw[:-1]),
+            np.stack([frames[1:, rp0 + 4], np.zeros(n - 1), frames[1:, rp0 + 5]], axis=1),
+        )
+        pos = np.concatenate([np.zeros((1, 3)), np.cumsum(step, axis=0)])
+        pos[:, 1] = frames[:, rp0]
+        tilt = Rotation.from_rotvec(frames[:, rp0 + 1 : rp0 + 4]).as_matrix()
+        root_rot = _ry(yaw) @ s.tilt_mean @ tilt
+        local = np.tile(s.mean_rot, (n, 1, 1, 1))
+        rel = Rotation.from_rotvec(frames[:, : 3 * jm].reshape(-1, 3)).as_matrix()
+        local[:, s.modelled] = np.einsum(
+            "jab,fjbc->fjac", s.mean_rot[s.modelled], rel.reshape(n, jm, 3, 3)
+        )
+        return Motion(local=local, root_rot=root_rot, root_pos=pos, frames=frames)
+
+    def window_speeds(self, frames: FloatArray) -> FloatArray:
+        """Mean horizontal root speed (cm/s) over every 1-s window, step 0.5 s, and the last
+        second, of frame vectors (the whole clip if it is shorter than a second)."""
+        s = self.structure_
+        rp0 = 6 * s.n_modelled
+        fps = 1.0 / s.frame_time
+        speed = np.linalg.norm(frames[1:, rp0 + 4 : rp0 + 6], axis=1) * fps
+        w = max(1, round(fps))
+        if speed.size <= w:
+            return np.array([speed.mean()])
+        csum = np.concatenate([[0.0], np.cumsum(speed)])
+        begin = np.arange(0, speed.size - w + 1, max(1, w // 2))
+        begin = np.unique(np.append(begin, speed.size - w))  # the last second too
+        return np.asarray((csum[begin + w] - csum[begin]) / w)
+
+    def acceptance_violation(self, frames: FloatArray) -> float:
+        """How far (cm/s) the window speeds of sampled frame vectors fall outside the training
+        range widened by ``accept_margin``; 0 means accepted."""
+        lo, hi = self.speed_range_
+        lo, hi = lo * (1.0 - self.accept_margin), hi * (1.0 + self.accept_margin)
+        w = self.window_speeds(frames)
+        return float(max(0.0, lo - w.min(), w.max() - hi))
+
+    def _smoothed(self, frames: FloatArray) -> FloatArray:
+        from scipy.ndimage import gaussian_filter1d
+
+        frames = frames.copy()
+        jm = self.structure_.n_modelled
+        if self.smooth_frames > 0:
+            cols = np.r_[0 : 3 * jm, 6 * jm : frames.shape[1]]
+            frames[:, cols] = gaussian_filter1d(
+                frames[:, cols], self.smooth_frames, axis=0, mode="nearest"
+            )
+        return frames
+
+    def sample(
+        self,
+        n_frames: int,
+        rng: np.random.Generator,
+        *,
+        foot_cleanup: bool = True,
+        compact: bool = False,
+    ) -> BvhClip:
+        """One variant as a BVH clip on the training skeleton (:meth:`sample_checked` without
+        the rejection count)."""
+        return self.sample_checked(n_frames, rng, foot_cleanup=foot_cleanup, compact=compact)[0]
+
+    def sample_checked(
+        self,
+        n_frames: int,
+        rng: np.random.Generator,
+        *,
+        foot_cleanup: bool = True,
+        compact: bool = False,
+    ) -> tuple[BvhClip, int, bool]:
+        """One variant as a BVH clip on the training skeleton, with the acceptance test.
+
+        Parameters
+        ----------
+        n_frames : int
+            At least 4.
+        rng : numpy.random.Generator
+            The only source of randomness.
+        foot_cleanup : bool
+            Keep planted feet in place (:mod:`worker.synthesis.footcontact`).
+        compact : bool
+            Make the pelvis the root and drop the constant position channels below it
+            (:func:`~worker.synthesis.representation.compact_clip`).
+
+        Returns
+        -------
+        clip : BvhClip
+        rejected : int
+            Draws discarded by the acceptance test before this one.
+        accepted : bool
+            False if every allowed draw failed the test (the closest one is returned).
+        """
+        from scipy.ndimage import gaussian_filter1d
+
+        best: FloatArray | None = None
+        best_violation = np.inf
+        rejected = 0
+        start, state = self._sample_start(n_frames, rng)
+        for _ in range(max(0, self.accept_retries) + 1):
+            # a rejected draw is redrawn from frame 4 on (the first three frames are kept)
+            frames = start.copy()
+            kin = {key: value.copy() for key, value in state.items()}
+            candidate = self._smoothed(self._sample_rest(frames, kin, rng).frames)
+            if self.accept_retries <= 0:
+                best, best_violation = candidate, 0.0
+                break
+            violation = self.acceptance_violation(candidate)
+            if violation < best_violation:
+                best, best_violation = candidate, violation
+            if violation == 0.0:
+                break
+            rejected += 1
+        assert best is not None
+        frames = best
+        jm = self.structure_.n_modelled
+        if self.heading_envelope:
+            # Keep the slow part of the heading within the range the training clips turned.
+            yaw = np.concatenate([[0.0], np.cumsum(frames[1:, 6 * jm + 6])])
+            slow = gaussian_filter1d(yaw, 0.5 / self.structure_.frame_time, mode="nearest")
+            limit = self.heading_range_
+            yaw = yaw - (slow - np.clip(slow, -limit, limit))
+            frames[1:, 6 * jm + 6] = np.diff(yaw)
+        motion = self.motion_from_frames(frames)
+        if foot_cleanup:
+            from worker.synthesis.footcontact import clean_foot_contacts
+
+            motion = clean_foot_contacts(motion, self.structure_)
+        clip = to_clip(self.structure_, motion.local, motion.root_rot, motion.root_pos)
+        clip = compact_clip(clip, self.structure_) if compact else clip
+        accepted = best_violation == 0.0
+        return clip, rejected - (0 if accepted else 1), accepted
+
+    # --- persistence ------------------------------------------------------------------------
+    def save(self, path: str | Path) -> Path:
+        """Write the fitted model to a versioned ``.npz`` bundle."""
+        meta, arrays = self.structure_.to_bundle()
+        for key, model in self.models_.items():
+            arrays.update(model.to_arrays(f"m:{key}:"))
+        for key, value in self.start_mean_.items():
+            arrays[f"start_mean:{key}"] = value
+            arrays[f"start_std:{key}"] = self.start_std_[key]
+        meta.update(
+            params=self.get_params(),
+            starts=self.starts_,
+            models=sorted(self.models_),
+            train_seconds=self.train_seconds_,
+            heading_range=self.heading_range_,
+            speed_range=list(self.speed_range_),
+            phase_tempo=self.phase_tempo_.tolist(),
+            phase_start=self.phase_start_.tolist(),
+            n_training_frames=self.n_training_frames_,
+        )
+        return save_bundle(path, fmt=MODEL_FORMAT, version=MODEL_VERSION, meta=meta, arrays=arrays)
+
+    @classmethod
+    def load(cls, path: str | Path) -> MotionSynthesisModel:
+        """Read a bundle written by :meth:`save`.
+
+        Raises
+        ------
+        ModelFileError
+            Missing, corrupt, or of another format or version.
+        """
+        if not Path(path).is_file():
+            raise ModelFileError("model file not found", file=path)
+        try:
+            meta, arrays = load_bundle(path, fmt=MODEL_FORMAT, version=MODEL_VERSION)
+            model = cls(**meta["params"])
+            s = Structure.from_bundle(meta, arrays)
+            model.structure_ = s
+            model.width_, model.units_ = _layout(s)
+            model.models_ = {k: SLFM.from_arrays(arrays, f"m:{k}:") for k in meta["models"]}
+            model.start_mean_ = {
+                k.split(":", 1)[1]: np.asarray(v, dtype=np.float64)
+                for k, v in arrays.items()
+                if k.startswith("start_mean:")
+            }
+            model.start_std_ = {
+                k.split(":", 1)[1]: np.asarray(v, dtype=np.float64)
+                for k, v in arrays.items()
+                if k.startswith("start_std:")
+            }
+            model.starts_ = [int(v) for v in meta["starts"]]
+            model.train_seconds_ = float(meta["train_seconds"])
+            model.n_training_frames_ = int(meta["n_training_frames"])
+            model.heading_range_ = float(meta["heading_range"])
+            lo, hi = meta["speed_range"]
+            model.speed_range_ = (float(lo), float(hi))
+            model.phase_tempo_ = np.asarray(meta["phase_tempo"], dtype=np.float64)
+            model.phase_start_ = np.asarray(meta["phase_start"], dtype=np.float64)
+            expected = {f"{u.name}/{st}" for u in model.units_ for st in (2, 3, 4)}
+            expected |= {f"{u.name}/1" for u in model.units_ if u.anc.size}
+            if set(model.models_) != expected or set(model.start_mean_) != {
+                u.name for u in model.units_ if not u.anc.size
+            }:
+                raise ValueError("the bundle's models do not match its skeleton")
+            model._pack()
+        except ModelFileError:
+            raise
+        except (
+            ValueError,
+            KeyError,
+            TypeError,
+            IndexError,
+            OSError,
+            EOFError,
+            zipfile.BadZipFile,  # a truncated .npz; indexer.model_io does not catch it
+        ) as exc:
+            raise ModelFileError(f"not a usable synthesis model ({exc})", file=path) from exc
+        return model
+
+    def get_params(self) -> dict[str, Any]:
+        """Constructor parameters (scikit-learn convention)."""
+        return {
+            "n_latent": self.n_latent,
+            "exact_max": self.exact_max,
+            "n_inducing": self.n_inducing,
+            "max_opt_rows": self.max_opt_rows,
+            "max_iter": self.max_iter,
+            "min_inv_lengthscale": self.min_inv_lengthscale,
+            "couple_root": self.couple_root,
+            "noise_scale": self.noise_scale,
+            "smooth_frames": self.smooth_frames,
+            "function_scale": self.function_scale,
+            "heading_envelope": self.heading_envelope,
+            "align_window_s": self.align_window_s,
+            "inducing": self.inducing,
+            "n_restarts": self.n_restarts,
+            "phase_weight": self.phase_weight,
+            "accept_margin": self.accept_margin,
+            "accept_retries": self.accept_retries,
+            "random_state": self.random_state,
+        }
