@@ -59,7 +59,7 @@ def _band_dtw(
 @numba.njit(cache=True, parallel=True)
 def _band_dtw_many(
     query: FloatArray,
-    flat: FloatArray,
+    flat: AnyFloats,
     offsets: NDArray[np.int64],
     rows: NDArray[np.int64],
     window: int,
@@ -125,7 +125,9 @@ class SequenceStore:
         self.offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
 
     @classmethod
-    def from_packed(cls, flat: FloatArray, offsets: NDArray[np.int64], dims: int) -> SequenceStore:
+    def from_packed(cls, flat: AnyFloats, offsets: NDArray[np.int64], dims: int) -> SequenceStore:
+        """A store over already packed data (float32 or float64, not copied), ``offsets`` in
+        elements."""
         store = cls.__new__(cls)
         store.dims, store.flat, store.offsets = dims, np.ascontiguousarray(flat), offsets
         return store

@@ -882,6 +882,18 @@ class IndexBundle:
         out: Float32Array = self._arrays[SEQUENCE].row(self._row(clip_id))
         return out
 
+    def packed_sequences(self) -> tuple[Float32Array, IdArray]:
+        """Every clip's sequence in one read-only ``(total_frames, d)`` array, and the row offsets.
+
+        Clip at position ``i`` of :attr:`ids` spans rows ``offsets[i]:offsets[i + 1]``: no copy,
+        so a ranking can read the candidates straight from the mapped file.
+        """
+        if SEQUENCE not in self._arrays:
+            raise KeyError(f"{self.path}: this bundle stores no sequences")
+        ragged = self._arrays[SEQUENCE]
+        data: Float32Array = ragged.data
+        return data, ragged.offsets
+
     def extra(self, name: str, clip_id: int) -> tuple[NDArray[Any], ...]:
         """The parts of the clip's extra ``name`` (read-only views; empty if never given)."""
         parts = self._manifest["extras"].get(name)

@@ -283,6 +283,7 @@ class LibraryIndex:
         self.params = RankingParams(**ranking)
         self._stpm: DescriptorMatrix | None = None
         self._bags: NDArray[np.float64] | None = None
+        self._store: SequenceStore | None = None
 
     def close(self) -> None:
         self.bundle.close()
@@ -302,9 +303,17 @@ class LibraryIndex:
         except TooShortError as exc:
             raise QueryTooShortError(str(exc)) from exc
 
+    def _sequence_store(self) -> SequenceStore:
+        if self._store is None:
+            data, offsets = self.bundle.packed_sequences()
+            dims = int(data.shape[1]) if data.ndim == 2 else 0
+            self._store = SequenceStore.from_packed(data.reshape(-1), offsets * dims, dims)
+        return self._store
+
     def _dtw(self, code: ClipCode, ids: NDArray[np.int64]) -> NDArray[np.float64]:
-        store = SequenceStore([self.bundle.sequence(int(i)) for i in ids])
-        return self.params.rerank(store, code.sequence, None, self.model.sequences.target_fps)
+        rows = np.searchsorted(self.bundle.ids, ids).astype(np.int64)
+        store = self._sequence_store()
+        return self.params.rerank(store, code.sequence, rows, self.model.sequences.target_fps)
 
     def _bag_matrix(self) -> NDArray[np.float64]:
         if self._bags is None:
