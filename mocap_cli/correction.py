@@ -12,6 +12,16 @@ from rich.console import Console
 
 from motion.errors import MotionError
 
+DefinitionOffsets = Annotated[
+    float,
+    typer.Option(
+        "--definition-offsets",
+        min=0.0,
+        max=2.0,
+        help="Scale of the simulator's Kinect joint-definition offsets (1: as measured on MSR)",
+    ),
+]
+
 correction_app = typer.Typer(help="Kinect posture correction.", no_args_is_help=True)
 err_console = Console(stderr=True)
 
@@ -53,15 +63,7 @@ def train(
     n_hyper: Annotated[
         int, typer.Option(min=20, max=5000, help="Pairs per joint for the hyperparameters")
     ] = 300,
-    definition_offsets: Annotated[
-        float,
-        typer.Option(
-            "--definition-offsets",
-            min=0.0,
-            max=2.0,
-            help="Scale of the simulator's Kinect joint-definition offsets (1: as measured on MSR)",
-        ),
-    ] = 0.0,
+    definition_offsets: DefinitionOffsets = 0.0,
     seed: Annotated[int, typer.Option()] = 0,
 ) -> None:
     """Fit the GP prior on simulated (or given) pairs and choose the energy units.
@@ -157,15 +159,7 @@ def eval_correction(
     pairs: Annotated[Path | None, typer.Option("--pairs", help="Folder of given pairs")] = None,
     out: Annotated[Path | None, typer.Option("--out", help="Folder for JSON and PNG")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the full JSON")] = False,
-    definition_offsets: Annotated[
-        float,
-        typer.Option(
-            "--definition-offsets",
-            min=0.0,
-            max=2.0,
-            help="Scale of the simulator's Kinect joint-definition offsets (1: as measured on MSR)",
-        ),
-    ] = 0.0,
+    definition_offsets: DefinitionOffsets = 0.0,
     seed: Annotated[int, typer.Option()] = 9000,
 ) -> None:
     """Raw vs corrected error, the ablation of thesis Table 5.3, per-joint error and frames/s.
