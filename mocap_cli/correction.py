@@ -62,7 +62,7 @@ def train(
     n_inducing: Annotated[int, typer.Option(min=8, max=1024, help="Inducing points")] = 128,
     n_hyper: Annotated[
         int, typer.Option(min=20, max=5000, help="Pairs per joint for the hyperparameters")
-    ] = 300,
+    ] = 600,
     definition_offsets: DefinitionOffsets = 0.0,
     seed: Annotated[int, typer.Option()] = 0,
 ) -> None:

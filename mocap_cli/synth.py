@@ -79,13 +79,13 @@ def sample_command(
     ] = False,
 ) -> None:
     """Write variants as BVH on the training skeleton (reproducible for a seed)."""
-    from worker.synthesis.api import sample_variants
+    from worker.synthesis.api import acceptance_summary, sample_variants
     from worker.synthesis.model import MotionSynthesisModel
 
     try:
         fitted = MotionSynthesisModel.load(model)
         with _bar("sampling") as update:
-            paths = sample_variants(
+            written = sample_variants(
                 model=fitted,
                 variants=variants,
                 seconds=seconds,
@@ -96,7 +96,11 @@ def sample_command(
             )
     except MotionError as exc:
         raise _fail(exc) from exc
-    _err.print(f"wrote {len(paths)} variants to {out}")
+    counts = acceptance_summary(written)
+    _err.print(
+        f"wrote {counts['variants']} variants to {out} ({counts['rejected_draws']} draws rejected "
+        f"by the acceptance test, {counts['unaccepted_variants']} variants never passed it)"
+    )
 
 
 def eval_synthesis(

@@ -160,3 +160,13 @@ def test_unusable_motions_are_errors() -> None:
         normalise(_common(np.zeros((0, 20, 3))))
     with pytest.raises(NormalisationError, match="mode"):
         normalise(_common(_body(3)), mode="sideways")  # type: ignore[arg-type]
+
+
+def test_width_weighted_facing_counts_the_wider_line_more() -> None:
+    pose = np.zeros((1, skeleton.N_JOINTS, 3))
+    i = skeleton.INDEX
+    # Hips 10 cm wide along +X (facing +Z); shoulders 40 cm wide, turned 90° (facing -X).
+    pose[0, i["HipLeft"]], pose[0, i["HipRight"]] = [5.0, 0.0, 0.0], [-5.0, 0.0, 0.0]
+    pose[0, i["ShoulderLeft"]], pose[0, i["ShoulderRight"]] = [0.0, 0.0, 20.0], [0.0, 0.0, -20.0]
+    assert facing_yaw(pose)[0] == pytest.approx(-np.pi / 4)
+    assert facing_yaw(pose, width_weighted=True)[0] == pytest.approx(np.arctan2(-40.0, 10.0))

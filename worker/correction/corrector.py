@@ -56,6 +56,7 @@ from worker.correction.frames import (
     features,
     from_body,
     missing_mask,
+    prior_states,
     retarget,
     rotate_yaw,
     sensor_direction,
@@ -366,7 +367,9 @@ class PostureCorrector:
             back = (states == 2) & (self._prev_states < 2)
             self._since_seen = np.where(back, 0, self._since_seen + 1)
         self._prev_states = states
-        y = self._residual(body, retarget(body), states, yaw, root, r, timestamp)
+        y = self._residual(
+            body, retarget(body), prior_states(states, missing), yaw, root, r, timestamp
+        )
         m_b = body + y
         if self.settings.length_iterations > 0:
             target = self._lengths

@@ -6,9 +6,10 @@ methods are scored on the same joint-frames, those for which the raw input has a
 (``error_cm_missing`` scores the reconstruction of the other joints in the frames that were
 corrected, not held or passed through as lost; for simulated pairs,
 ``error_cm_occluded`` / ``error_cm_visible`` split the joint-frames by whether the body hid the
-joint, as a mean over joint-frames). The Figure 5.7 analogue is the
-error of one joint across frames, raw against corrected, for the pair and joint where correction
-changes the most.
+joint, as a mean over joint-frames, and ``error_cm_visible_tracked`` /
+``error_cm_visible_inferred`` split the visible ones by the state the sensor reported). The
+Figure 5.7 analogue is the error of one joint across frames, raw against corrected, for the pair
+and joint where correction changes the most.
 
 Real recordings (no ground truth): bone-length standard deviation and frame-to-frame jitter
 (:mod:`worker.correction.stats`) before and after, and the distance of each corrected joint to
@@ -109,7 +110,16 @@ def evaluate_pairs(
         # Simulated pairs know which joints the body hid from the sensor.
         raw_dist = np.linalg.norm(raw - truth, axis=-1) * CM_PER_M
         cor_dist = np.linalg.norm(full - truth, axis=-1) * CM_PER_M
-        for name, part in (("occluded", scored & occluded), ("visible", scored & ~occluded)):
+        inferred = np.concatenate([p.tracking for p in pairs]) == 1
+        parts = (
+            ("occluded", scored & occluded),
+            ("visible", scored & ~occluded),
+            ("visible_tracked", scored & ~occluded & ~inferred),
+            ("visible_inferred", scored & ~occluded & inferred),
+        )
+        for name, part in parts:
+            if not part.any():
+                continue
             result[f"error_cm_{name}"] = {
                 "joint_frame_share": _round(float(part.sum() / max(scored.sum(), 1)), 4),
                 "kinect": _round(float(raw_dist[part].mean())),

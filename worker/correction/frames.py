@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from motion import skeleton
+from motion import normalise, skeleton
 from motion.clip import FloatArray
 
 CM_PER_M = 100.0
@@ -80,25 +80,12 @@ INCIDENT = _INCIDENT
 
 
 def facing_yaw(positions: FloatArray) -> FloatArray:
-    """Facing angle about +Y per frame from the hip and shoulder lines (0 when facing +Z).
+    """Facing angle about +Y per frame (0 when facing +Z), shape (n_frames,).
 
-    Parameters
-    ----------
-    positions : ndarray of shape (n_frames, 20, 3), Y up
-
-    Returns
-    -------
-    ndarray of shape (n_frames,)
+    The hip and shoulder lines summed as they are (``motion.normalise.facing_yaw`` with
+    ``width_weighted``): the wider shoulder line, less disturbed by jitter, counts more.
     """
-    i = skeleton.INDEX
-    line = (
-        positions[:, i["HipLeft"]]
-        - positions[:, i["HipRight"]]
-        + positions[:, i["ShoulderLeft"]]
-        - positions[:, i["ShoulderRight"]]
-    )
-    # forward = across × up = (-across_z, 0, across_x)
-    return np.asarray(np.arctan2(-line[:, 2], line[:, 0]), dtype=np.float64)
+    return normalise.facing_yaw(positions, width_weighted=True)
 
 
 def rotate_yaw(points: FloatArray, yaw: FloatArray) -> FloatArray:
@@ -206,7 +193,7 @@ def features(
     normalised : ndarray of shape (n_frames, 20, 3)
         Body-frame, retargeted poses (cm).
     tracking : ndarray of shape (n_frames, 20)
-        Tracking states, 0 where the joint was missing.
+        Tracking states as the prior reads them (:func:`prior_states`).
     view : ndarray of shape (n_frames, 2), optional
         :func:`sensor_direction` of each frame.
     """
@@ -218,6 +205,16 @@ def features(
     sight = np.broadcast_to([0.0, 1.0], (n, N_VIEW)) if view is None else np.asarray(view)
     sight = np.broadcast_to((sight * VIEW_SCALE_CM)[:, None, :], (n, skeleton.N_JOINTS, N_VIEW))
     return np.asarray(np.concatenate([joints, sight], axis=2))
+
+
+FILLED_STATE = 1
+"""Tracking state the prior reads for a missing joint, whose position is the corrector's own
+estimate (filled from the previous output): like an inferred joint's, an estimate."""
+
+
+def prior_states(tracking: NDArray[np.integer], missing: NDArray[np.bool_]) -> NDArray[np.int8]:
+    """The tracking states the GP reads: the sensor's, ``FILLED_STATE`` where missing."""
+    return np.asarray(np.where(missing, FILLED_STATE, tracking), dtype=np.int8)
 
 
 def missing_mask(positions: FloatArray, tracking: NDArray[np.integer] | None) -> NDArray[np.bool_]:

@@ -84,7 +84,7 @@ class SparseGPPrior:
     def __init__(
         self,
         n_inducing: int = 128,
-        n_hyper: int = 300,
+        n_hyper: int = 600,
         random_state: int = 0,
         progress: bool = False,
         ard: bool = True,

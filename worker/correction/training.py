@@ -31,6 +31,7 @@ from worker.correction.frames import (
     CM_PER_M,
     features,
     missing_mask,
+    prior_states,
     retarget,
     rotate_yaw,
     sensor_direction,
@@ -168,7 +169,7 @@ def pair_features(
     x_n = retarget(body)
     truth = rotate_yaw(pair.truth[kept] * CM_PER_M - root[:, None, :], -yaw)
     y = truth - body
-    states = np.where(missing, 0, pair.tracking)[kept]
+    states = prior_states(pair.tracking, missing)[kept]
     return features(x_n, states, sensor_direction(yaw, root)), np.asarray(y), np.asarray(kept)
 
 
@@ -218,7 +219,7 @@ def train_model(
     *,
     validation: Sequence[SimulatedRecording] = (),
     n_inducing: int = 128,
-    n_hyper: int = 300,
+    n_hyper: int = 600,
     weights: EnergyWeights | None = None,
     temporal_units: Sequence[float] = TEMPORAL_UNITS,
     reliability_units: Sequence[float] = RELIABILITY_UNITS,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -13,6 +14,34 @@ from worker.synthesis.errors import SynthesisError
 from worker.synthesis.model import MotionSynthesisModel
 
 Progress = Callable[[str, float], None]
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One written variant and how the acceptance test went.
+
+    Attributes
+    ----------
+    path : Path
+        The BVH file.
+    rejected : int
+        Draws the acceptance test discarded before this one.
+    accepted : bool
+        False if every allowed draw failed the test (the closest one was written).
+    """
+
+    path: Path
+    rejected: int
+    accepted: bool
+
+
+def acceptance_summary(variants: list[Variant]) -> dict[str, int]:
+    """Counts for a report: variants, draws rejected in all, variants that never passed."""
+    return {
+        "variants": len(variants),
+        "rejected_draws": sum(v.rejected for v in variants),
+        "unaccepted_variants": sum(not v.accepted for v in variants),
+    }
 
 
 def train(
@@ -49,7 +78,7 @@ def sample_variants(
     out_dir: Path,
     progress: Progress | None = None,
     compact: bool = False,
-) -> list[Path]:
+) -> list[Variant]:
     """Write ``variants`` BVH files of ``seconds`` each to ``out_dir``; variant i is a function
     of ``(seed, i)`` only."""
     if variants < 1:
@@ -59,13 +88,15 @@ def sample_variants(
     if n_frames < 4:
         raise SynthesisError(f"{seconds} s is {n_frames} frames; a variant needs at least 4")
     out_dir.mkdir(parents=True, exist_ok=True)
-    paths = []
+    written = []
     for i in range(variants):
-        clip = model.sample(n_frames, np.random.default_rng([seed, i]), compact=compact)
-        paths.append(write_bvh(clip, out_dir / f"variant_{i:03d}.bvh"))
+        rng = np.random.default_rng([seed, i])
+        clip, rejected, accepted = model.sample_checked(n_frames, rng, compact=compact)
+        path = write_bvh(clip, out_dir / f"variant_{i:03d}.bvh")
+        written.append(Variant(path, rejected, accepted))
         if progress is not None:
             progress("sampling", (i + 1) / variants)
-    return paths
+    return written
 
 
 def synthesise(
@@ -77,7 +108,7 @@ def synthesise(
     out_dir: Path,
     progress: Progress | None = None,
     params: dict[str, Any] | None = None,
-) -> list[Path]:
+) -> list[Variant]:
     """Train on ``clips`` and write ``variants`` variants of ``seconds`` seconds to ``out_dir``.
 
     Parameters
@@ -95,8 +126,8 @@ def synthesise(
 
     Returns
     -------
-    list of Path
-        The written BVH files, ``variant_000.bvh`` onwards.
+    list of Variant
+        The written BVH files, ``variant_000.bvh`` onwards, with their acceptance results.
     """
     model = train(clips=clips, seed=seed, progress=progress, params=params)
     return sample_variants(

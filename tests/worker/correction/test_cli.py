@@ -72,6 +72,9 @@ def test_eval_on_pairs_and_clips_prints_the_ablation_and_writes_the_figure(
         assert errors["corrected"] == errors["ES+ET+ER"]
         assert set(data[section]["error_cm_per_joint"]["corrected"]) >= {"HandLeft", "Head"}
         assert data[section]["frames_per_s"] > 0
+    # Simulated pairs know which joints were hidden; visible ones are split by reported state.
+    split = [k for k in data["simulated"] if k.startswith("error_cm_visible_")]
+    assert set(split) <= {"error_cm_visible_tracked", "error_cm_visible_inferred"} and split
     assert (out / "correction_joint_error.png").stat().st_size > 1000
     assert (out / "correction_ablation.png").stat().st_size > 1000
     assert json.loads((out / "correction.json").read_text())["pairs"]["pairs"] == 2

@@ -15,6 +15,7 @@ from worker.correction.frames import (
     features,
     from_body,
     missing_mask,
+    prior_states,
     retarget,
     sensor_direction,
     to_body,
@@ -62,6 +63,12 @@ def test_features_hold_the_joint_its_neighbours_and_their_states() -> None:
     np.testing.assert_allclose(hand[-N_VIEW:], [0.0, VIEW_SCALE_CM])  # sensor straight ahead
     wrist = f[0, skeleton.INDEX["WristRight"]]
     assert wrist[3] == 0.0 and wrist[7] == STATE_SCALE_CM / 2  # tracked wrist, inferred elbow
+
+
+def test_the_prior_reads_a_filled_missing_joint_as_inferred() -> None:
+    states = np.array([[2, 1, 0, 2]])
+    missing = np.array([[False, False, True, True]])
+    np.testing.assert_array_equal(prior_states(states, missing), [[2, 1, 1, 1]])
 
 
 def test_missing_mask_flags_nan_zero_and_not_tracked() -> None:

@@ -47,19 +47,9 @@ def evaluation(shared_data: Path, tmp_path_factory: pytest.TempPathFactory) -> d
     return data
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 7 target not met yet: corrected / raw = 0.552 on 2026-12-17 (docs/correction.md)",
-)
 def test_corrected_error_is_at_most_55_percent_of_raw(evaluation: dict[str, Any]) -> None:
     errors = evaluation["simulated"]["error_cm"]
     assert errors["corrected"] <= 0.55 * errors["kinect"], errors
-
-
-def test_corrected_error_is_at_most_56_percent_of_raw(evaluation: dict[str, Any]) -> None:
-    """Where the method stands (0.552), so that a regression fails while the target is open."""
-    errors = evaluation["simulated"]["error_cm"]
-    assert errors["corrected"] <= 0.56 * errors["kinect"], errors
 
 
 def test_the_full_energy_beats_every_subset_of_its_terms(evaluation: dict[str, Any]) -> None:

@@ -84,6 +84,11 @@ def test_synthesis_job_writes_variants(
     assert variant.n_frames == round(1.0 * variant.fps)
     report = json.loads((results / "report.json").read_text())
     assert report["variants"] == ["variant_000.bvh", "variant_001.bvh"] and report["seed"] == 4
+    acceptance = report["acceptance"]
+    assert acceptance["variants"] == 2 and len(acceptance["per_variant"]) == 2
+    assert acceptance["rejected_draws"] == sum(
+        v["rejected_draws"] for v in acceptance["per_variant"]
+    )
     # A broken example fails the job for good, naming the file.
     assert failed.status == JobStatus.failed
     assert failed.error is not None and "broken.bvh" in str(failed.error)

@@ -84,7 +84,7 @@ def test_errors_exit_2_with_the_file(clip_files: list[Path], tmp_path: Path) -> 
 
 def test_synthesise_entry_point(clip_files: list[Path], tmp_path: Path) -> None:
     stages: list[str] = []
-    paths = synthesise(
+    written = synthesise(
         clips=clip_files,
         variants=2,
         seconds=1.0,
@@ -93,5 +93,6 @@ def test_synthesise_entry_point(clip_files: list[Path], tmp_path: Path) -> None:
         progress=lambda stage, frac: stages.append(stage),
         params={"max_iter": 10, "n_inducing": 16, "max_opt_rows": 150},
     )
-    assert [p.name for p in paths] == ["variant_000.bvh", "variant_001.bvh"]
+    assert [v.path.name for v in written] == ["variant_000.bvh", "variant_001.bvh"]
+    assert all(v.rejected >= 0 and (v.accepted or v.rejected > 0) for v in written)
     assert any(s.startswith("fitting") for s in stages) and stages[-1] == "sampling"

@@ -62,12 +62,12 @@ def _library_sources(ctx: TaskContext, ids: list[int]) -> list[Path]:
 @REGISTRY.task("synthesis", parameters=SynthesisParameters, time_limit_s=1800, max_attempts=2)
 def synthesis(ctx: TaskContext, params: SynthesisParameters) -> dict[str, Any]:
     """Train on the examples and sample the variants."""
-    from worker.synthesis.api import synthesise
+    from worker.synthesis.api import acceptance_summary, synthesise
 
     clips = _library_sources(ctx, params.clip_ids)
     clips += [resolve_upload(ctx, item) for item in params.uploads]
     try:
-        paths = synthesise(
+        written = synthesise(
             clips=clips,
             variants=params.variants,
             seconds=params.seconds,
@@ -79,9 +79,16 @@ def synthesis(ctx: TaskContext, params: SynthesisParameters) -> dict[str, Any]:
         raise PermanentTaskError(f"{exc.kind}: {exc}") from exc
     report = {
         "examples": [str(p) for p in clips],
-        "variants": [p.name for p in paths],
+        "variants": [v.path.name for v in written],
         "seconds": params.seconds,
         "seed": params.seed,
+        "acceptance": {
+            **acceptance_summary(written),
+            "per_variant": [
+                {"variant": v.path.name, "rejected_draws": v.rejected, "accepted": v.accepted}
+                for v in written
+            ],
+        },
     }
     (ctx.output_dir / "report.json").write_text(json.dumps(report, indent=2), encoding="utf-8")
-    return {"variants": len(paths)}
+    return {"variants": len(written)}
