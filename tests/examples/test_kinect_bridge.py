@@ -263,7 +263,9 @@ def test_until_results_times_out_without_results(jsonl_file: Path) -> None:
     status, printed, elapsed = replay_to(
         stream, frames, realtime=False, until_results=True, timeout_s=0.5
     )
-    assert status == 1 and 0.4 <= elapsed < 3.0
+    # It waited out the timeout and then gave up: the upper bound only tells "gave up" from
+    # "waited for ever" (60x the timeout), so a loaded machine cannot fail it.
+    assert status == 1 and 0.4 <= elapsed < 30.0
     assert [m["type"] for m in printed].count("gesture") == 2
 
 

@@ -28,6 +28,16 @@ from worker.synthesis.model import MotionSynthesisModel
 from worker.synthesis.slfm import SLFM, FloatArray, exact_objective, vfe_objective
 
 THESIS_S_PER_SYNTH_SECOND = (0.14, 0.17)
+TRAIN_S_TARGET = 60.0
+S_PER_SYNTH_SECOND_TARGET = 0.02
+
+
+def timing_targets(train_s: float, s_per_synth_second: float) -> dict[str, bool]:
+    """The issue's speed targets, met or not (wall-clock: they move with the machine's load)."""
+    return {
+        "train_le_60s": train_s <= TRAIN_S_TARGET,
+        "sampling_le_0.02": s_per_synth_second <= S_PER_SYNTH_SECOND_TARGET,
+    }
 
 
 def _median_time(fn: Any, repeats: int) -> float:
@@ -159,4 +169,5 @@ def bench(
         "exact_max": model.exact_max,
         "n_inducing": model.n_inducing,
         "max_opt_rows": model.max_opt_rows,
+        "targets": timing_targets(float(np.median(train_times)), float(np.median(per))),
     }

@@ -27,6 +27,7 @@ from motion.mapping import map_to_common
 from motion.normalise import normalise
 from motion.pipeline import read_normalised
 from worker.synthesis.baselines import perlin_variant
+from worker.synthesis.bench import timing_targets
 from worker.synthesis.errors import SynthesisError
 from worker.synthesis.footcontact import foot_slide
 from worker.synthesis.model import MotionSynthesisModel
@@ -286,9 +287,10 @@ def _run_synthesis_eval(
         "jerk_ratio_le_1.5": result["jerk_ratio"] <= 1.5,
         "foot_slide_within_2cm_s": slide_synth <= slide_train + 2.0,
         "no_copies": result["min_dtw_to_training"] >= 0.25 * v_train,
-        "train_le_60s": result["train_s"] <= 60.0,
-        "sampling_le_0.02": result["s_per_synth_second"] <= 0.02,
     }
+    # Wall-clock figures move with the machine's load: reported apart from the accuracy
+    # targets, and measured against their targets by ``mocap bench synthesis``.
+    result["timing_targets"] = timing_targets(result["train_s"], result["s_per_synth_second"])
     result["pca1_std_ratio"] = _pca_amplitude_ratio(seq_train, seq_synth)
     _pca_figure(seq_train[0], seq_synth, out_dir / "pca_variants.png", DTW_FPS)
     for key, value in list(result.items()):

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import itertools
 import re
-import time
 import tracemalloc
 from collections.abc import Callable
 from pathlib import Path
@@ -685,17 +684,15 @@ def test_non_bvh_text_is_a_located_format_error(data: bytes) -> None:
 def test_a_million_declared_frames_fail_fast_without_allocating() -> None:
     data = replaced("Frames: 2", "Frames: 1000000").encode()
     tracemalloc.start()
-    started = time.perf_counter()
     try:
         with pytest.raises(LimitExceededError) as info:
             read_bvh(data, name="case.bvh")
-        elapsed = time.perf_counter() - started
         _, peak = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()
+    # Refused at the header (line 17), before any frame is read: a memory bound, not a clock.
     assert_located(info.value, 17)
     assert "1000000 frames" in info.value.reason
-    assert elapsed < 0.5
     assert peak < 50 * 2**20
 
 

@@ -122,6 +122,7 @@ class WorkerProcesses:
         dirs: dict[str, Path],
         broker_url: str | None = None,
         namespace: str | None = None,
+        requeue_after_s: float = 2.0,
     ) -> subprocess.Popen[Any]:
         from worker.jobs.bench import worker_command
 
@@ -139,7 +140,7 @@ class WorkerProcesses:
                 "--poll-interval-s",
                 "0.1",
                 "--requeue-after-s",
-                "2",
+                str(requeue_after_s),
                 "--tasks",
                 TEST_TASKS,
                 "--no-migrate",

@@ -36,8 +36,21 @@ def enqueuer(redis_namespace: str) -> Iterator[DramatiqEnqueuer]:
     enq.close()
 
 
-def start(procs: WorkerProcesses, pg_url: str, dirs: dict[str, Path], namespace: str) -> None:
-    procs.start(database_url=pg_url, dirs=dirs, broker_url=REDIS_URL, namespace=namespace)
+def start(
+    procs: WorkerProcesses,
+    pg_url: str,
+    dirs: dict[str, Path],
+    namespace: str,
+    *,
+    requeue_after_s: float = 2.0,
+) -> None:
+    procs.start(
+        database_url=pg_url,
+        dirs=dirs,
+        broker_url=REDIS_URL,
+        namespace=namespace,
+        requeue_after_s=requeue_after_s,
+    )
 
 
 def test_jobs_run_through_redis_and_a_lost_message_is_resent(
@@ -143,7 +156,7 @@ def test_retries_with_backoff_then_dead_and_cancelling_through_dramatiq(
         for _ in range(2)
     ]
     for job in after:
-        assert wait_for(pg_engine, job.id, timeout=10).status == JobStatus.succeeded
+        assert wait_for(pg_engine, job.id, timeout=30).status == JobStatus.succeeded
     cancelled = store.get_job(engine=pg_engine, job_id=long.id)
     assert cancelled.status == JobStatus.cancelled and len(starts(dirs["log"], long.id)) == 1
 
@@ -164,7 +177,8 @@ def test_a_message_that_arrives_before_the_job_is_due_is_deferred(
     from worker.database import utcnow
     from worker.jobs.models import JobRecord
 
-    start(worker_procs, pg_url, dirs, redis_namespace)
+    # The stale-message sweep would re-send it only at due + 20 s: far from the deferral.
+    start(worker_procs, pg_url, dirs, redis_namespace, requeue_after_s=20.0)
     warm = store.submit_job(engine=pg_engine, kind="noop", registry=registry, enqueuer=enqueuer)
     wait_for(pg_engine, warm.job.id, timeout=30)
     job = store.submit_job(engine=pg_engine, kind="noop", registry=registry).job
@@ -176,8 +190,8 @@ def test_a_message_that_arrives_before_the_job_is_due_is_deferred(
             .values(next_attempt_at=due, enqueued_at=due)
         )
     enqueuer.enqueue(job.id)  # ... but its message comes at once (a duplicate, clock skew)
-    done = wait_for(pg_engine, job.id, timeout=20)
+    done = wait_for(pg_engine, job.id, timeout=60)
     assert done.status == JobStatus.succeeded and done.started_at is not None
     assert done.started_at >= due
-    # Re-sent with the remaining delay, not left to the stale-message sweep (due + 2 s).
-    assert (done.started_at - due).total_seconds() < 1.5, worker_procs.logs()
+    # Re-sent with the remaining delay, not left to the sweep (due + 20 s).
+    assert (done.started_at - due).total_seconds() < 10.0, worker_procs.logs()
