@@ -24,7 +24,7 @@ import numpy as np
 
 from indexer.bundle import IndexBundle
 from indexer.library_index import LibraryIndex, load_clip, method_manifest
-from indexer.progress import progress_bar
+from mocap_common.progress import progress_bar
 from motion.normalise import NormalisedMotion
 
 

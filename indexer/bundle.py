@@ -83,8 +83,16 @@ import numpy as np
 import sqlalchemy
 from numpy.typing import ArrayLike, NDArray
 
-from indexer.catalog import Catalog, CatalogFormatError, ClipFilter, ClipRecord
-from motion.errors import MotionError
+from indexer.catalog import Catalog, ClipFilter, ClipRecord
+from indexer.errors import (
+    BundleError,
+    BundleLockedError,
+    CatalogFormatError,
+    ClipNotFoundError,
+    CorruptBundleError,
+    DuplicateClipError,
+)
+from mocap_common.threads import single_thread_faiss
 
 FORMAT_NAME = "mocap-index"
 FORMAT_VERSION = 1
@@ -109,104 +117,6 @@ _OPEN_ATTEMPTS = 30  # with growing pauses: about 0.5 s in all
 _HEX_DIGEST = re.compile(r"[0-9a-f]{64}")
 _LOCK_POLL_S = 0.05
 _RENAME_EXCHANGE = 2
-
-
-# --------------------------------------------------------------------------------------- errors
-
-
-class BundleError(MotionError):
-    """A problem with an index bundle (base class of the bundle's errors).
-
-    Parameters
-    ----------
-    reason : str
-        What is wrong, in words a user can act on.
-    path : str or Path, optional
-        The bundle, or the file in it, concerned.
-    """
-
-    kind = "BundleError"
-
-    def __init__(self, reason: str, *, path: str | Path | None = None) -> None:
-        self.reason = reason
-        self.path = str(path) if path is not None else None
-        super().__init__(self.__str__())
-
-    def __str__(self) -> str:
-        return f"{self.path}: {self.reason}" if self.path else self.reason
-
-
-class CorruptBundleError(BundleError):
-    """A bundle that is damaged, incomplete or of another format; it is refused, never served.
-
-    Parameters
-    ----------
-    reason : str
-    bundle : Path
-        The bundle directory.
-    file : str
-        The file in the bundle that shows the problem (e.g. ``"vectors.faiss"``).
-    """
-
-    kind = "CorruptBundle"
-
-    def __init__(self, reason: str, *, bundle: str | Path, file: str) -> None:
-        self.bundle = str(bundle)
-        self.file = file
-        super().__init__(f"{reason}; the bundle is refused", path=Path(bundle) / file)
-
-
-class DuplicateClipError(BundleError):
-    """A clip whose content hash is already in the bundle.
-
-    Attributes
-    ----------
-    content_hash : str
-    existing_id : int
-        Id of the clip already holding that hash.
-    """
-
-    kind = "DuplicateClip"
-
-    def __init__(self, content_hash: str, *, existing_id: int, source_path: str) -> None:
-        self.content_hash = content_hash
-        self.existing_id = existing_id
-        super().__init__(
-            f"same content (sha256 {content_hash[:12]}…) as clip {existing_id}; not added",
-            path=source_path,
-        )
-
-
-class BundleLockedError(BundleError):
-    """Another writer holds the bundle's lock beyond the timeout.
-
-    Attributes
-    ----------
-    timeout : float
-        Seconds waited.
-    holder : int or None
-        Process id recorded by the holder, when readable.
-    """
-
-    kind = "BundleLocked"
-
-    def __init__(self, lock_path: Path, *, timeout: float, holder: int | None) -> None:
-        self.timeout = timeout
-        self.holder = holder
-        who = f"process {holder}" if holder is not None else "another process"
-        super().__init__(
-            f"{who} is writing this bundle; gave up after {timeout:g} s", path=lock_path
-        )
-
-
-class ClipNotFoundError(BundleError):
-    """A clip id that the bundle does not hold."""
-
-    kind = "ClipNotFound"
-
-    def __init__(self, clip_id: int, *, bundle: str | Path | None = None) -> None:
-        self.clip_id = clip_id
-        super().__init__(f"no clip with id {clip_id}", path=bundle)
 
 
 class _SwappedError(Exception):
@@ -613,6 +523,7 @@ class IndexBundle:
         try:
             _recover(final)
             next_id = _replaceable_next_id(final)
+            single_thread_faiss()
             index = faiss.IndexIDMap2(faiss.IndexFlat(dim, METRICS[metric]))
             header = {"created": _now(), "method": method, "metric": metric, "dim": dim}
             return BundleWriter(final, lock, header, index=index, next_id=next_id)
@@ -1108,6 +1019,7 @@ class _Loader:
         return catalog
 
     def load_index(self, raw: bytes, manifest: Mapping[str, Any], ids: IdArray) -> Any:
+        single_thread_faiss()
         try:
             index = faiss.deserialize_index(np.frombuffer(raw, dtype=np.uint8))
         except RuntimeError as exc:

@@ -35,6 +35,8 @@ from sqlalchemy import (
 from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column
 from sqlalchemy.pool import StaticPool
 
+from indexer.errors import CatalogFormatError
+
 SCHEMA_VERSION = 1
 """Stored in SQLite's ``user_version``; a catalog of another schema is refused."""
 
@@ -168,10 +170,6 @@ class ClipFilter:
 def _has_tag(tag: str) -> ColumnElement[bool]:
     values = func.json_each(ClipRow.tags).table_valued("value")
     return exists(select(values.c.value).where(values.c.value == tag))
-
-
-class CatalogFormatError(ValueError):
-    """Bytes that are not a catalog of this schema (the bundle reports it as a corrupt file)."""
 
 
 class Catalog:

@@ -3,16 +3,17 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from indexer.features import FrameFeatures
 from indexer.ksvd import KSVD
-from indexer.model_io import load_bundle, save_bundle
-from indexer.progress import progress_bar
 from indexer.pyramid import Descriptor, Normalisation, encoded_frames, key_space, pyramid_descriptor
+from mocap_common.estimator import Estimator
+from mocap_common.model_io import load_bundle, save_bundle
+from mocap_common.progress import progress_bar
 from motion.normalise import NormalisedMotion
 
 FORMAT_VERSION = 1
@@ -20,7 +21,7 @@ SigmaUnit = Literal["frames", "seconds"]
 FloatArray = NDArray[np.float64]
 
 
-class PyramidEncoder:
+class PyramidEncoder(Estimator):
     """Learn a pose dictionary and turn clips into sparse pyramid descriptors.
 
     Parameters
@@ -44,11 +45,14 @@ class PyramidEncoder:
     n_iter, max_frames, random_state : int
         K-SVD settings.
     progress : bool
+        Show progress bars (not a model parameter: left out of ``get_params``).
 
     Attributes
     ----------
     dictionary_ : KSVD
     """
+
+    _run_options = ("progress",)
 
     def __init__(
         self,
@@ -77,24 +81,6 @@ class PyramidEncoder:
         self.max_frames = max_frames
         self.random_state = random_state
         self.progress = progress
-
-    def get_params(self) -> dict[str, Any]:
-        return {
-            k: getattr(self, k)
-            for k in (
-                "n_atoms",
-                "n_nonzero",
-                "sigma",
-                "sigma_unit",
-                "n_levels",
-                "normalisation",
-                "root_velocity",
-                "velocity_seconds",
-                "n_iter",
-                "max_frames",
-                "random_state",
-            )
-        }
 
     @property
     def features(self) -> FrameFeatures:

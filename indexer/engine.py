@@ -29,6 +29,7 @@ from indexer.band_dtw import SequenceStore
 from indexer.encoder import PyramidEncoder
 from indexer.pyramid import Descriptor, DescriptorMatrix
 from indexer.sequences import SequenceEncoder
+from mocap_common.threads import single_thread_faiss
 from motion.normalise import NormalisedMotion
 
 Method = Literal["embed+band-dtw", "band-dtw", "stpm", "stpm+band-dtw", "bag-of-codes"]
@@ -178,6 +179,7 @@ class Ranker:
         self.target_fps = target_fps
         self.store = SequenceStore([c.sequence for c in codes])
         embeddings = np.stack([c.embedding for c in codes]).astype(np.float32)
+        single_thread_faiss()
         self.faiss = faiss.IndexFlatL2(embeddings.shape[1])
         self.faiss.add(embeddings)
         self.stpm: DescriptorMatrix | None = None

@@ -14,15 +14,16 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import sparse
 
-from indexer.model_io import load_bundle, save_bundle
 from indexer.omp import batch_omp, codes_to_csr
-from indexer.progress import progress_bar
+from mocap_common.estimator import Estimator
+from mocap_common.model_io import load_bundle, save_bundle
+from mocap_common.progress import progress_bar
 
 FORMAT_VERSION = 1
 FloatArray = NDArray[np.float64]
 
 
-class KSVD:
+class KSVD(Estimator):
     """Learn a dictionary of unit-norm atoms that sparsely codes pose frames.
 
     Parameters
@@ -38,7 +39,8 @@ class KSVD:
     random_state : int
         Seed for the subsample, the initial atoms and the atom order.
     progress : bool
-        Show a progress bar with the reconstruction error per iteration.
+        Show a progress bar with the reconstruction error per iteration (not a model
+        parameter: left out of ``get_params``).
 
     Attributes
     ----------
@@ -50,6 +52,8 @@ class KSVD:
     n_frames_fit_ : int
         Frames actually used for training.
     """
+
+    _run_options = ("progress",)
 
     def __init__(
         self,
@@ -66,15 +70,6 @@ class KSVD:
         self.max_frames = max_frames
         self.random_state = random_state
         self.progress = progress
-
-    def get_params(self) -> dict[str, Any]:
-        return {
-            "n_atoms": self.n_atoms,
-            "n_nonzero": self.n_nonzero,
-            "n_iter": self.n_iter,
-            "max_frames": self.max_frames,
-            "random_state": self.random_state,
-        }
 
     def fit(self, frames: FloatArray) -> KSVD:
         """Learn the atoms.

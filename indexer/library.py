@@ -20,7 +20,8 @@ from pathlib import Path
 from rich.console import Console
 from rich.progress import track
 
-from motion.errors import MotionError, MotionFormatError
+from indexer.errors import LibraryError
+from motion.errors import MotionError
 from motion.formats.msr_action3d import parse_msr_name
 from motion.normalise import Mode, NormalisedMotion
 from motion.pipeline import read_normalised
@@ -29,12 +30,6 @@ FILE_COLUMN = "file"
 LABELS_CSV = "labels.csv"
 MSR_COLUMNS: dict[str, str] = {"action": "a", "subject": "s", "repetition": "e"}
 """Columns derived from an MSR Action3D file name, and the prefix of their values."""
-
-
-class LibraryError(MotionFormatError):
-    """A labels table or folder that cannot give a labelled library (missing column or file)."""
-
-    kind = "LibraryError"
 
 
 @dataclass

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from indexer.band_dtw import SequenceStore
-from indexer.bundle import BundleWriter, DuplicateClipError, IndexBundle, hash_file
+from indexer.bundle import BundleWriter, IndexBundle, hash_file
 from indexer.catalog import ClipFilter, ClipRecord
 from indexer.encoder import PyramidEncoder
 from indexer.engine import (
@@ -29,22 +29,17 @@ from indexer.engine import (
     RankingParams,
     RetrievalModel,
 )
-from indexer.progress import progress_bar
-from indexer.pyramid import Descriptor, DescriptorMatrix, TooShortError
+from indexer.errors import DuplicateClipError, QueryTooShortError, TooShortError
+from indexer.pyramid import Descriptor, DescriptorMatrix
 from indexer.sequences import SequenceEncoder
+from mocap_common.progress import progress_bar
 from motion.errors import MotionError
+from motion.formats import motion_files as expand_motion_files
 from motion.normalise import NormalisedMotion, normalise
 from motion.pipeline import read_common
 
-MOTION_SUFFIXES = {".bvh", ".trc", ".jsonl", ".ndjson", ".txt"}
 _SEQUENCES_FILE = "sequences.npz"
 _PYRAMID_FILE = "pyramid.npz"
-
-
-class QueryTooShortError(MotionError):
-    """A query with too few frames for a descriptor."""
-
-    kind = "QueryTooShort"
 
 
 @dataclass(frozen=True)
@@ -99,13 +94,7 @@ class Hit:
 
 def motion_files(sources: Iterable[Path]) -> list[Path]:
     """Motion files named directly or found under folders, sorted, without duplicates."""
-    out: list[Path] = []
-    for src in sources:
-        if src.is_dir():
-            out.extend(sorted(p for p in src.rglob("*") if p.suffix.lower() in MOTION_SUFFIXES))
-        else:
-            out.append(src)
-    return list(dict.fromkeys(out))
+    return list(dict.fromkeys(expand_motion_files(sources)))
 
 
 def read_labels(csv_path: Path, label_column: str) -> dict[Path, str]:

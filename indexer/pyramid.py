@@ -19,14 +19,12 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import sparse
 
+from indexer.errors import TooShortError
+
 Normalisation = Literal["none", "level", "cube"]
 NORMALISATIONS: tuple[Normalisation, ...] = ("none", "level", "cube")
 IntArray = NDArray[np.int64]
 FloatArray = NDArray[np.float64]
-
-
-class TooShortError(ValueError):
-    """A motion with fewer than two frames has no TSR slice."""
 
 
 @dataclass(frozen=True)

@@ -27,9 +27,9 @@ from indexer.evaluation import (
     write_pr_png,
 )
 from indexer.library import LabelledLibrary
-from indexer.progress import progress_bar
 from indexer.pyramid import Normalisation
 from indexer.sequences import SequenceEncoder, resample
+from mocap_common.progress import progress_bar
 
 PRINTED_KEYS = (
     "n_clips",

@@ -16,7 +16,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from indexer.features import FrameFeatures
-from indexer.model_io import load_bundle, save_bundle
+from mocap_common.estimator import Estimator
+from mocap_common.model_io import load_bundle, save_bundle
 from motion.normalise import NormalisedMotion
 
 FORMAT_VERSION = 1
@@ -38,7 +39,7 @@ def resample(frames: FloatArray, fps: float, target_fps: float) -> FloatArray:
     return out
 
 
-class SequenceEncoder:
+class SequenceEncoder(Estimator):
     """Learn a PCA basis of pose frames; produce DTW sequences and first-stage embeddings.
 
     Parameters
@@ -77,19 +78,6 @@ class SequenceEncoder:
         self.duration_weight = duration_weight
         self.root_velocity = root_velocity
         self.velocity_seconds = velocity_seconds
-
-    def get_params(self) -> dict[str, Any]:
-        return {
-            k: getattr(self, k)
-            for k in (
-                "n_components",
-                "target_fps",
-                "n_keyframes",
-                "duration_weight",
-                "root_velocity",
-                "velocity_seconds",
-            )
-        }
 
     @property
     def features(self) -> FrameFeatures:

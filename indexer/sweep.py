@@ -23,9 +23,9 @@ from indexer.engine import ClipCode, Method, Ranker, RankingParams
 from indexer.evaluation import collect_scores, evaluate
 from indexer.ksvd import KSVD
 from indexer.library import LabelledLibrary
-from indexer.progress import progress_bar
 from indexer.pyramid import Normalisation
 from indexer.sequences import SequenceEncoder
+from mocap_common.progress import progress_bar
 
 THESIS = {
     "q": 700,

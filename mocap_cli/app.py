@@ -4,16 +4,23 @@ from __future__ import annotations
 
 import json
 import sys
-from collections.abc import Iterator
 from enum import StrEnum
 from pathlib import Path
 from typing import Annotated, Any
 
 import numpy as np
 import typer
-from rich.console import Console
 from rich.table import Table
 
+from mocap_cli.bench import bench_app
+from mocap_cli.common import DomainErrorGroup, JsonOption, console, err_console, print_error
+from mocap_cli.correction import bench_correction, correct, correction_app, eval_correction
+from mocap_cli.evaluate import eval_app
+from mocap_cli.index import index_app
+from mocap_cli.index import search as search_command
+from mocap_cli.serve import keys_app, serve
+from mocap_cli.synth import bench_synthesis, eval_synthesis, synth_app
+from mocap_cli.worker import jobs_bench, worker_command
 from motion.errors import MotionError
 
 app = typer.Typer(
@@ -21,43 +28,8 @@ app = typer.Typer(
     help="Motion-capture retrieval, variation synthesis and Kinect posture correction.",
     no_args_is_help=True,
     pretty_exceptions_enable=False,
+    cls=DomainErrorGroup,
 )
-from mocap_cli.bench import bench_app  # noqa: E402
-from mocap_cli.evaluate import eval_app  # noqa: E402
-from mocap_cli.index import index_app  # noqa: E402
-from mocap_cli.index import search as search_command  # noqa: E402
-from mocap_cli.serve import keys_app, serve  # noqa: E402
-
-app.add_typer(eval_app, name="eval")
-app.add_typer(bench_app, name="bench")
-app.add_typer(index_app, name="index")
-app.command("search")(search_command)
-from mocap_cli.synth import bench_synthesis, eval_synthesis, synth_app  # noqa: E402
-
-app.add_typer(synth_app, name="synth")
-eval_app.command("synthesis")(eval_synthesis)
-bench_app.command("synthesis")(bench_synthesis)
-from mocap_cli.correction import (  # noqa: E402
-    bench_correction,
-    correct,
-    correction_app,
-    eval_correction,
-)
-
-app.add_typer(correction_app, name="correction")
-app.command("correct")(correct)
-eval_app.command("correction")(eval_correction)
-bench_app.command("correction")(bench_correction)
-from mocap_cli.worker import jobs_bench, worker_command  # noqa: E402
-
-app.command("worker")(worker_command)
-bench_app.command("jobs")(jobs_bench)
-app.command("serve")(serve)
-app.add_typer(keys_app, name="keys")
-console = Console()
-err_console = Console(stderr=True)
-
-MOTION_SUFFIXES = {".bvh", ".trc", ".jsonl", ".ndjson", ".txt"}
 
 
 class ConvertTarget(StrEnum):
@@ -70,21 +42,6 @@ class NormMode(StrEnum):
     frame = "frame"
 
 
-def _fail(exc: MotionError) -> typer.Exit:
-    """Print a domain error as ``error (Kind): file:line: reason``; the caller raises the exit."""
-    err_console.print(f"[red]error[/red] ({exc.kind}): {exc}", highlight=False, soft_wrap=True)
-    return typer.Exit(code=2)
-
-
-def _motion_files(paths: list[Path]) -> Iterator[Path]:
-    for path in paths:
-        if path.is_dir():
-            yield from sorted(p for p in path.rglob("*") if p.suffix.lower() in MOTION_SUFFIXES)
-        else:
-            yield path
-
-
-@app.command("sample-data")
 def sample_data(
     out_dir: Annotated[Path, typer.Argument(help="Folder to write the clips and labels.csv to")],
     clips_per_class: Annotated[int, typer.Option(min=1, max=200)] = 6,
@@ -132,22 +89,23 @@ def describe(path: Path) -> dict[str, Any]:
     return info
 
 
-@app.command("info")
 def info(
     paths: Annotated[list[Path], typer.Argument(help="Motion files or folders of them")],
-    as_json: Annotated[bool, typer.Option("--json", help="Print JSON")] = False,
+    as_json: JsonOption = False,
 ) -> None:
     """Format, joints, frames, fps, units and up axis found, and the skeleton mapping."""
+    from motion.formats import motion_files
+
     reports: list[dict[str, Any]] = []
     failures = 0
-    for path in _motion_files(paths):
+    for path in motion_files(paths):
         try:
             reports.append(describe(path))
         except MotionError as exc:
             failures += 1
             reports.append({"file": str(path), "error": exc.kind, "detail": str(exc)})
             if not as_json:
-                _fail(exc)
+                print_error(exc)
     if not reports:
         err_console.print("error: no motion files found")
         raise typer.Exit(code=2)
@@ -207,7 +165,6 @@ def _print_table(reports: list[dict[str, Any]]) -> None:
     console.print(f"{ok} of {len(reports)} files read and mapped onto the 20 common joints")
 
 
-@app.command("convert")
 def convert(
     path: Annotated[Path, typer.Argument(help="Input motion file")],
     out: Annotated[Path, typer.Argument(help="Output file")],
@@ -224,35 +181,31 @@ def convert(
     from motion.pipeline import to_points
     from motion.skeleton import JOINTS
 
-    try:
-        motion = read_motion(path)
-        if to is ConvertTarget.bvh and isinstance(motion, BvhClip):
-            write_bvh(motion, out)
+    motion = read_motion(path)
+    if to is ConvertTarget.bvh and isinstance(motion, BvhClip):
+        write_bvh(motion, out)
+    else:
+        common = map_to_common(to_points(motion))
+        normalised = normalise(common, mode="clip")
+        if to is ConvertTarget.bvh:
+            write_bvh(positions_to_bvh(normalised.world_positions, fps=common.fps), out)
         else:
-            common = map_to_common(to_points(motion))
-            normalised = normalise(common, mode="clip")
-            if to is ConvertTarget.bvh:
-                write_bvh(positions_to_bvh(normalised.world_positions, fps=common.fps), out)
-            else:
-                metres = normalised.world_positions / 100.0
-                tracking = np.where(normalised.filled, 0, common.tracking).astype(np.int8)
-                write_kinect_jsonl(
-                    PointMotion(
-                        names=list(JOINTS),
-                        positions=metres,
-                        fps=common.fps,
-                        tracking=tracking,
-                        skeleton="kinect_v1",
-                        units="m",
-                    ),
-                    out,
-                )
-    except MotionError as exc:
-        raise _fail(exc) from exc
+            metres = normalised.world_positions / 100.0
+            tracking = np.where(normalised.filled, 0, common.tracking).astype(np.int8)
+            write_kinect_jsonl(
+                PointMotion(
+                    names=list(JOINTS),
+                    positions=metres,
+                    fps=common.fps,
+                    tracking=tracking,
+                    skeleton="kinect_v1",
+                    units="m",
+                ),
+                out,
+            )
     console.print(f"wrote {out}")
 
 
-@app.command("plot")
 def plot(
     path: Annotated[Path, typer.Argument(help="Motion file")],
     out: Annotated[Path, typer.Option("--out", help="PNG to write")],
@@ -263,10 +216,7 @@ def plot(
     from motion.pipeline import read_normalised
     from motion.plot import plot_filmstrip
 
-    try:
-        normalised = read_normalised(path, mode=mode.value)
-    except MotionError as exc:
-        raise _fail(exc) from exc
+    normalised = read_normalised(path, mode=mode.value)
     # Keep the root's height so that jumps and squats show; travel is removed per panel.
     lifted = normalised.positions.copy()
     lifted[..., 1] += normalised.root_trajectory[:, None, 1]
@@ -274,10 +224,28 @@ def plot(
     console.print(f"wrote {out}")
 
 
+# Registration order is the order of `mocap --help`.
+app.command("search")(search_command)
+app.command("correct")(correct)
+app.command("worker")(worker_command)
+app.command("serve")(serve)
+app.command("sample-data")(sample_data)
+app.command("info")(info)
+app.command("convert")(convert)
+app.command("plot")(plot)
+app.add_typer(eval_app, name="eval")
+app.add_typer(bench_app, name="bench")
+app.add_typer(index_app, name="index")
+app.add_typer(synth_app, name="synth")
+app.add_typer(correction_app, name="correction")
+app.add_typer(keys_app, name="keys")
+eval_app.command("synthesis")(eval_synthesis)
+eval_app.command("correction")(eval_correction)
+bench_app.command("synthesis")(bench_synthesis)
+bench_app.command("correction")(bench_correction)
+bench_app.command("jobs")(jobs_bench)
+
+
 def main() -> None:
-    """Console-script entry point: domain errors become a message and exit code 2."""
-    try:
-        app()
-    except MotionError as exc:
-        err_console.print(f"[red]error[/red] ({exc.kind}): {exc}", highlight=False)
-        sys.exit(2)
+    """Console-script entry point; a domain error exits with code 2 (see ``DomainErrorGroup``)."""
+    app()

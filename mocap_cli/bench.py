@@ -9,12 +9,14 @@ from typing import Annotated, Any
 
 import typer
 
+from mocap_cli.common import JsonOnlyOption, err_console
+
 bench_app = typer.Typer(help="Benchmarks (JSON on stdout).", no_args_is_help=True)
 
 
 @bench_app.command("encode")
 def encode(
-    as_json: Annotated[bool, typer.Option("--json", help="Print JSON (the only output)")] = True,
+    as_json: JsonOnlyOption = True,
     frames: Annotated[int, typer.Option(help="Frames coded per run")] = 20_000,
     q: Annotated[int | None, typer.Option("--q", help="Atoms (default: both settings)")] = None,
     m: Annotated[int | None, typer.Option("--m", help="Atoms per frame")] = None,
@@ -42,7 +44,7 @@ def query(
     candidates: Annotated[
         int | None, typer.Option(help="First-stage candidates (default: the index's own)")
     ] = None,
-    as_json: Annotated[bool, typer.Option("--json", help="Print JSON (the only output)")] = True,
+    as_json: JsonOnlyOption = True,
 ) -> None:
     """p50/p99 of the default pipeline and of exact ranking on an N-clip library, recall@20."""
     from indexer.bench_query import bench_query
@@ -67,11 +69,8 @@ def server(
     seed: Annotated[int, typer.Option(min=0)] = 0,
 ) -> None:
     """The server through a real uvicorn on loopback: search latency, load, stream costs."""
-    from rich.console import Console
-
     from service.bench import bench_server
 
-    err = Console(stderr=True)
     result = bench_server(
         n_clips=clips,
         requests=requests,
@@ -81,6 +80,6 @@ def server(
         slow_seconds=slow_seconds,
         correction_model=correction_model,
         seed=seed,
-        say=lambda text: err.print(f"[dim]{text}[/dim]"),
+        say=lambda text: err_console.print(f"[dim]{text}[/dim]"),
     )
     sys.stdout.write(json.dumps(result, indent=2) + "\n")

@@ -8,40 +8,18 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
-from rich.console import Console
 
-from motion.errors import MotionError
-
-DefinitionOffsets = Annotated[
-    float,
-    typer.Option(
-        "--definition-offsets",
-        min=0.0,
-        max=2.0,
-        help="Scale of the simulator's Kinect joint-definition offsets (1: as measured on MSR)",
-    ),
-]
+from mocap_cli.common import (
+    CorrectionModelOption,
+    DefinitionOffsetsOption,
+    FullJsonOption,
+    err_console,
+)
 
 correction_app = typer.Typer(help="Kinect posture correction.", no_args_is_help=True)
-err_console = Console(stderr=True)
 
-CLEAN_SUFFIXES = {".bvh", ".trc"}
-KINECT_SUFFIXES = {".txt", ".jsonl", ".ndjson"}
-
-
-def _fail(exc: MotionError) -> typer.Exit:
-    err_console.print(f"[red]error[/red] ({exc.kind}): {exc}", highlight=False, soft_wrap=True)
-    return typer.Exit(code=2)
-
-
-def _expand(paths: list[Path], suffixes: set[str]) -> list[Path]:
-    out: list[Path] = []
-    for path in paths:
-        if path.is_dir():
-            out += sorted(p for p in path.rglob("*") if p.suffix.lower() in suffixes)
-        else:
-            out.append(path)
-    return out
+CLEAN_FORMATS = ("bvh", "trc")
+KINECT_FORMATS = ("kinect-jsonl", "msr-action3d")
 
 
 @correction_app.command("train")
@@ -63,56 +41,55 @@ def train(
     n_hyper: Annotated[
         int, typer.Option(min=20, max=5000, help="Pairs per joint for the hyperparameters")
     ] = 600,
-    definition_offsets: DefinitionOffsets = 0.0,
+    definition_offsets: DefinitionOffsetsOption = 0.0,
     seed: Annotated[int, typer.Option()] = 0,
 ) -> None:
     """Fit the GP prior on simulated (or given) pairs and choose the energy units.
 
     Without --validation every fifth clip (every fifth pair with --pairs) is held out.
     """
+    from motion.formats import format_suffixes, motion_files
     from worker.correction.simulator import SimulatorConfig
     from worker.correction.split import TRAIN_CAMERAS, VALIDATION_CAMERAS
     from worker.correction.training import load_pairs, simulate_pairs, train_model
 
-    try:
-        if pairs is not None:
-            every = load_pairs(pairs)
-            train_pairs = [p for i, p in enumerate(every) if i % 5 != 4] or every
-            val_pairs = [p for i, p in enumerate(every) if i % 5 == 4]
-            info: dict[str, Any] = {"source": "pairs", "pairs_dir": str(pairs)}
-        else:
-            files = _expand(list(clips or []), CLEAN_SUFFIXES)
-            if not files:
-                raise typer.BadParameter("give clean clips, or --pairs DIR")
-            held = _expand(list(validation or []), CLEAN_SUFFIXES)
-            if not held:
-                held = [f for i, f in enumerate(files) if i % 5 == 4]
-                files = [f for i, f in enumerate(files) if i % 5 != 4]
-            sim = SimulatorConfig(definition_offsets=definition_offsets)
-            train_pairs = simulate_pairs(files, TRAIN_CAMERAS, config=sim, seed=seed, progress=True)
-            val_pairs = simulate_pairs(
-                held, VALIDATION_CAMERAS, config=sim, seed=seed + 500_000, progress=True
-            )
-            info = {
-                "source": "simulated",
-                "train_clips": [f.name for f in files],
-                "validation_clips": [f.name for f in held],
-                "cameras": [c.label() for c in TRAIN_CAMERAS],
-                "definition_offsets": definition_offsets,
-            }
-        fitted = train_model(
-            train_pairs,
-            validation=val_pairs,
-            n_inducing=n_inducing,
-            n_hyper=n_hyper,
-            seed=seed,
-            progress=True,
-            info=info,
-            log=lambda line: err_console.print(line, highlight=False),
+    if pairs is not None:
+        every = load_pairs(pairs)
+        train_pairs = [p for i, p in enumerate(every) if i % 5 != 4] or every
+        val_pairs = [p for i, p in enumerate(every) if i % 5 == 4]
+        info: dict[str, Any] = {"source": "pairs", "pairs_dir": str(pairs)}
+    else:
+        clean = format_suffixes(*CLEAN_FORMATS)
+        files = motion_files(clips or [], clean)
+        if not files:
+            raise typer.BadParameter("give clean clips, or --pairs DIR")
+        held = motion_files(validation or [], clean)
+        if not held:
+            held = [f for i, f in enumerate(files) if i % 5 == 4]
+            files = [f for i, f in enumerate(files) if i % 5 != 4]
+        sim = SimulatorConfig(definition_offsets=definition_offsets)
+        train_pairs = simulate_pairs(files, TRAIN_CAMERAS, config=sim, seed=seed, progress=True)
+        val_pairs = simulate_pairs(
+            held, VALIDATION_CAMERAS, config=sim, seed=seed + 500_000, progress=True
         )
-        fitted.save(model)
-    except MotionError as exc:
-        raise _fail(exc) from exc
+        info = {
+            "source": "simulated",
+            "train_clips": [f.name for f in files],
+            "validation_clips": [f.name for f in held],
+            "cameras": [c.label() for c in TRAIN_CAMERAS],
+            "definition_offsets": definition_offsets,
+        }
+    fitted = train_model(
+        train_pairs,
+        validation=val_pairs,
+        n_inducing=n_inducing,
+        n_hyper=n_hyper,
+        seed=seed,
+        progress=True,
+        info=info,
+        log=lambda line: err_console.print(line, highlight=False),
+    )
+    fitted.save(model)
     summary = {
         "model": str(model),
         **{k: v for k, v in fitted.training.items() if "clips" not in k},
@@ -137,12 +114,9 @@ def correct(
     suffix = out.suffix.lower()
     if suffix not in {".jsonl", ".ndjson", ".bvh"}:
         raise typer.BadParameter("--out must end in .jsonl, .ndjson or .bvh")
-    try:
-        loaded = CorrectionModel.load(model)
-        data = read_kinect_input(recording)
-        result = correct_input(data, loaded)
-    except MotionError as exc:
-        raise _fail(exc) from exc
+    loaded = CorrectionModel.load(model)
+    data = read_kinect_input(recording)
+    result = correct_input(data, loaded)
     if suffix == ".bvh":
         write_bvh_file(result, data.fps, out)
     else:
@@ -155,11 +129,11 @@ def eval_correction(
         list[Path] | None,
         typer.Argument(help="Clean clips (simulated) and/or real Kinect recordings (measured)"),
     ] = None,
-    model: Annotated[Path, typer.Option("--model", help="Model bundle")] = Path("correction.npz"),
+    model: CorrectionModelOption = Path("correction.npz"),
     pairs: Annotated[Path | None, typer.Option("--pairs", help="Folder of given pairs")] = None,
     out: Annotated[Path | None, typer.Option("--out", help="Folder for JSON and PNG")] = None,
-    as_json: Annotated[bool, typer.Option("--json", help="Print the full JSON")] = False,
-    definition_offsets: DefinitionOffsets = 0.0,
+    as_json: FullJsonOption = False,
+    definition_offsets: DefinitionOffsetsOption = 0.0,
     seed: Annotated[int, typer.Option()] = 9000,
 ) -> None:
     """Raw vs corrected error, the ablation of thesis Table 5.3, per-joint error and frames/s.
@@ -169,6 +143,7 @@ def eval_correction(
     and the distance to reliable input joints; when both are given the simulator's statistics
     are reported beside the real ones.
     """
+    from motion.formats import format_suffixes, motion_files
     from worker.correction.batch import read_kinect_input
     from worker.correction.evaluation import evaluate_pairs, evaluate_real, simulator_statistics
     from worker.correction.model import CorrectionModel
@@ -177,56 +152,55 @@ def eval_correction(
     from worker.correction.stats import Recording
     from worker.correction.training import load_pairs, simulate_pairs
 
-    files = _expand(list(clips or []), CLEAN_SUFFIXES | KINECT_SUFFIXES)
-    clean = [f for f in files if f.suffix.lower() in CLEAN_SUFFIXES]
-    real_files = [f for f in files if f.suffix.lower() in KINECT_SUFFIXES]
+    clean_suffixes = format_suffixes(*CLEAN_FORMATS)
+    kinect_suffixes = format_suffixes(*KINECT_FORMATS)
+    files = motion_files(clips or [], clean_suffixes | kinect_suffixes)
+    clean = [f for f in files if f.suffix.lower() in clean_suffixes]
+    real_files = [f for f in files if f.suffix.lower() in kinect_suffixes]
     if not clean and not real_files and pairs is None:
         raise typer.BadParameter("give clips, recordings or --pairs DIR")
     result: dict[str, Any] = {"model": str(model)}
-    try:
-        loaded = CorrectionModel.load(model)
-        result["weights"] = loaded.weights.as_dict()
-        sim = SimulatorConfig(definition_offsets=definition_offsets)
-        simulated = []
+    loaded = CorrectionModel.load(model)
+    result["weights"] = loaded.weights.as_dict()
+    sim = SimulatorConfig(definition_offsets=definition_offsets)
+    simulated = []
+    if clean:
+        simulated = simulate_pairs(clean, EVAL_CAMERAS, config=sim, seed=seed, progress=True)
+        result["simulated"] = {
+            "cameras": [c.label() for c in EVAL_CAMERAS],
+            "definition_offsets": definition_offsets,
+            **evaluate_pairs(simulated, loaded, out_dir=out, progress=True),
+        }
+    if pairs is not None:
+        given = load_pairs(pairs)
+        result["pairs"] = evaluate_pairs(
+            given, loaded, out_dir=None if out is None else out / "pairs", progress=True
+        )
+    if real_files:
+        recs = []
+        for f in real_files:
+            data = read_kinect_input(f)
+            recs.append(Recording(data.positions, data.tracking, data.fps, data.name))
+        result["real"] = evaluate_real(recs, loaded, progress=True)
         if clean:
-            simulated = simulate_pairs(clean, EVAL_CAMERAS, config=sim, seed=seed, progress=True)
-            result["simulated"] = {
-                "cameras": [c.label() for c in EVAL_CAMERAS],
-                "definition_offsets": definition_offsets,
-                **evaluate_pairs(simulated, loaded, out_dir=out, progress=True),
-            }
-        if pairs is not None:
-            given = load_pairs(pairs)
-            result["pairs"] = evaluate_pairs(
-                given, loaded, out_dir=None if out is None else out / "pairs", progress=True
-            )
-        if real_files:
-            recs = []
-            for f in real_files:
-                data = read_kinect_input(f)
-                recs.append(Recording(data.positions, data.tracking, data.fps, data.name))
-            result["real"] = evaluate_real(recs, loaded, progress=True)
-            if clean:
-                # Simulated at the real recordings' rate so that jitter compares like with like.
-                from worker.correction.simulator import clean_positions
+            # Simulated at the real recordings' rate so that jitter compares like with like.
+            from worker.correction.simulator import clean_positions
 
-                fps_real = float(sorted(r.fps for r in recs)[len(recs) // 2])
-                low = []
-                for i, f in enumerate(clean):
-                    pos, fps = clean_positions(f)
-                    step = max(1, round(fps / fps_real))
-                    low.append(
-                        simulate(
-                            pos[::step],
-                            fps=fps / step,
-                            camera=EVAL_CAMERAS[i % 2],
-                            config=sim,
-                            seed=i,
-                        )
+            fps_real = float(sorted(r.fps for r in recs)[len(recs) // 2])
+            low = []
+            for i, f in enumerate(clean):
+                pos, fps = clean_positions(f)
+                step = max(1, round(fps / fps_real))
+                low.append(
+                    simulate(
+                        pos[::step],
+                        fps=fps / step,
+                        camera=EVAL_CAMERAS[i % 2],
+                        config=sim,
+                        seed=i,
                     )
-                result["simulator_statistics"] = simulator_statistics(recs, low)
-    except MotionError as exc:
-        raise _fail(exc) from exc
+                )
+            result["simulator_statistics"] = simulator_statistics(recs, low)
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         (out / "correction.json").write_text(json.dumps(result, indent=2))
@@ -242,15 +216,12 @@ def eval_correction(
 
 
 def bench_correction(
-    model: Annotated[Path, typer.Option("--model", help="Model bundle")],
+    model: CorrectionModelOption,
     frames: Annotated[int, typer.Option(min=100, max=1_000_000)] = 3000,
     repeats: Annotated[int, typer.Option(min=1, max=20)] = 5,
 ) -> None:
     """Frames/s and p50/p99 per-frame latency of one stream (JSON)."""
     from worker.correction.benchmark import bench_correction as run
 
-    try:
-        result = run(model, frames=frames, repeats=repeats)
-    except MotionError as exc:
-        raise _fail(exc) from exc
+    result = run(model, frames=frames, repeats=repeats)
     sys.stdout.write(json.dumps(result, indent=2) + "\n")

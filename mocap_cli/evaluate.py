@@ -11,7 +11,13 @@ from typing import Annotated, Any, cast
 import typer
 
 from indexer.pyramid import Normalisation
-from motion.errors import MotionError
+from mocap_cli.common import (
+    ClassColumnOption,
+    FilterOption,
+    FullJsonOption,
+    LabelsCsvOption,
+    LibraryArgument,
+)
 from motion.normalise import Mode
 
 eval_app = typer.Typer(help="Evaluations (JSON on stdout, plots in --out).", no_args_is_help=True)
@@ -19,20 +25,18 @@ eval_app = typer.Typer(help="Evaluations (JSON on stdout, plots in --out).", no_
 
 @eval_app.command("retrieval")
 def retrieval(
-    src: Annotated[Path, typer.Argument(help="Library folder (or its labels CSV)")],
-    labels: Annotated[Path | None, typer.Option(help="Labels CSV with a 'file' column")] = None,
-    label_column: Annotated[str, typer.Option(help="Column holding the class")] = "label",
+    src: LibraryArgument,
+    labels: LabelsCsvOption = None,
+    label_column: ClassColumnOption = "label",
     method: Annotated[str, typer.Option(help="Ranking method (see docs/retrieval.md)")] = (
         "embed+band-dtw"
     ),
     out: Annotated[Path | None, typer.Option(help="Folder for confusion.png/json, pr.png")] = None,
-    as_json: Annotated[bool, typer.Option("--json", help="Print the full JSON")] = False,
+    as_json: FullJsonOption = False,
     cross_group: Annotated[
         str | None, typer.Option(help="Column whose groups query each other only")
     ] = None,
-    filter_: Annotated[
-        list[str] | None, typer.Option("--filter", help="Keep rows with COLUMN=VALUE")
-    ] = None,
+    filter_: FilterOption = None,
     q: Annotated[int, typer.Option("--q", help="Dictionary atoms")] = 16,
     m: Annotated[int, typer.Option("--m", help="Atoms per frame")] = 5,
     sigma: Annotated[float, typer.Option(help="TSR gap")] = 0.25,
@@ -79,23 +83,19 @@ def retrieval(
         max_duration_ratio=duration_ratio or None,
         baselines=baselines,
     )
-    try:
-        library = load_labelled(
-            src,
-            labels,
-            label_column=label_column,
-            group_column=cross_group,
-            filters=parse_filters(filter_ or []),
-            mode=cast(Mode, mode),
-            skip_unreadable=skip_unreadable,
-        )
-        result = run_retrieval_eval(
-            library, settings=settings, cross_group=cross_group is not None, out_dir=out
-        )
-        result["skipped"] = [{"file": str(p), "reason": why} for p, why in library.skipped]
-    except MotionError as exc:
-        typer.echo(f"error ({exc.kind}): {exc}", err=True)
-        raise typer.Exit(code=2) from exc
+    library = load_labelled(
+        src,
+        labels,
+        label_column=label_column,
+        group_column=cross_group,
+        filters=parse_filters(filter_ or []),
+        mode=cast(Mode, mode),
+        skip_unreadable=skip_unreadable,
+    )
+    result = run_retrieval_eval(
+        library, settings=settings, cross_group=cross_group is not None, out_dir=out
+    )
+    result["skipped"] = [{"file": str(p), "reason": why} for p, why in library.skipped]
     if out is not None:
         (out / "retrieval.json").write_text(json.dumps(result, indent=2))
     printed: dict[str, Any] = result
@@ -117,26 +117,20 @@ def _markdown(rows: list[dict[str, Any]]) -> str:
 
 @eval_app.command("sweep")
 def sweep(
-    src: Annotated[Path, typer.Argument(help="Library folder (or its labels CSV)")],
+    src: LibraryArgument,
     out: Annotated[Path, typer.Option(help="Folder for sweep.json and sweep.md")],
-    labels: Annotated[Path | None, typer.Option(help="Labels CSV with a 'file' column")] = None,
-    label_column: Annotated[str, typer.Option(help="Column holding the class")] = "label",
-    filter_: Annotated[
-        list[str] | None, typer.Option("--filter", help="Keep rows with COLUMN=VALUE")
-    ] = None,
+    labels: LabelsCsvOption = None,
+    label_column: ClassColumnOption = "label",
+    filter_: FilterOption = None,
     quick: Annotated[bool, typer.Option(help="A small STPM grid")] = False,
 ) -> None:
     """The parameter sweep of STPM (thesis settings included) and of the default pipeline."""
     from indexer.library import load_labelled, parse_filters
     from indexer.sweep import sweep_pipeline, sweep_stpm
 
-    try:
-        library = load_labelled(
-            src, labels, label_column=label_column, filters=parse_filters(filter_ or [])
-        )
-    except MotionError as exc:
-        typer.echo(f"error ({exc.kind}): {exc}", err=True)
-        raise typer.Exit(code=2) from exc
+    library = load_labelled(
+        src, labels, label_column=label_column, filters=parse_filters(filter_ or [])
+    )
     out.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, Any]] = []
     for family in (sweep_pipeline(library), sweep_stpm(library, quick=quick)):

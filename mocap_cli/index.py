@@ -8,20 +8,19 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
-from rich.console import Console
 from rich.table import Table
 
-from motion.errors import MotionError
+from mocap_cli.common import (
+    IndexLabelColumnOption,
+    IndexLabelsOption,
+    IndexOption,
+    IndexTagsOption,
+    JsonOption,
+    MotionSourcesArgument,
+    console,
+)
 
 index_app = typer.Typer(help="Build and maintain an index bundle.", no_args_is_help=True)
-console = Console(stderr=True)
-
-IndexOption = Annotated[Path, typer.Option("--index", help="The index bundle directory")]
-
-
-def _fail(exc: MotionError) -> typer.Exit:
-    typer.echo(f"error ({exc.kind}): {exc}", err=True)
-    return typer.Exit(code=2)
 
 
 def _labels(labels: Path | None, label_column: str) -> dict[Path, str]:
@@ -36,37 +35,31 @@ def _print(report: dict[str, Any]) -> None:
 
 @index_app.command("build")
 def build(
-    sources: Annotated[list[Path], typer.Argument(help="Motion files or folders")],
+    sources: MotionSourcesArgument,
     index: IndexOption,
-    labels: Annotated[Path | None, typer.Option(help="CSV with 'file' and a label column")] = None,
-    label_column: Annotated[str, typer.Option(help="The label column of --labels")] = "label",
-    tag: Annotated[list[str] | None, typer.Option(help="Tag every clip (repeatable)")] = None,
+    labels: IndexLabelsOption = None,
+    label_column: IndexLabelColumnOption = "label",
+    tag: IndexTagsOption = None,
 ) -> None:
     """Learn the models over the clips and write a new bundle (swapped in atomically)."""
     from indexer.library_index import build_index
 
-    try:
-        report = build_index(sources, index, labels=_labels(labels, label_column), tags=tag or [])
-    except MotionError as exc:
-        raise _fail(exc) from exc
+    report = build_index(sources, index, labels=_labels(labels, label_column), tags=tag or [])
     _print({"index": str(index), **report.as_dict()})
 
 
 @index_app.command("add")
 def add(
-    files: Annotated[list[Path], typer.Argument(help="Motion files or folders")],
+    files: MotionSourcesArgument,
     index: IndexOption,
-    labels: Annotated[Path | None, typer.Option(help="CSV with 'file' and a label column")] = None,
-    label_column: Annotated[str, typer.Option(help="The label column of --labels")] = "label",
-    tag: Annotated[list[str] | None, typer.Option(help="Tag every clip (repeatable)")] = None,
+    labels: IndexLabelsOption = None,
+    label_column: IndexLabelColumnOption = "label",
+    tag: IndexTagsOption = None,
 ) -> None:
     """Add clips with the bundle's own models (the dictionary is not relearned)."""
     from indexer.library_index import add_to_index
 
-    try:
-        report = add_to_index(files, index, labels=_labels(labels, label_column), tags=tag or [])
-    except MotionError as exc:
-        raise _fail(exc) from exc
+    report = add_to_index(files, index, labels=_labels(labels, label_column), tags=tag or [])
     _print({"index": str(index), **report.as_dict()})
 
 
@@ -78,10 +71,7 @@ def remove(
     """Remove clips by id."""
     from indexer.library_index import remove_from_index
 
-    try:
-        removed = remove_from_index(ids, index)
-    except MotionError as exc:
-        raise _fail(exc) from exc
+    removed = remove_from_index(ids, index)
     _print({"index": str(index), "removed": removed})
 
 
@@ -90,15 +80,12 @@ def info(index: IndexOption) -> None:
     """Counts, parameters, files and checksums of a bundle (it is verified on the way)."""
     from indexer.bundle import IndexBundle
 
-    try:
-        with IndexBundle.open(index) as bundle:
-            manifest = bundle.manifest
-            labels: dict[str, int] = {}
-            for record in bundle.clips():
-                key = record.label or "(none)"
-                labels[key] = labels.get(key, 0) + 1
-    except MotionError as exc:
-        raise _fail(exc) from exc
+    with IndexBundle.open(index) as bundle:
+        manifest = bundle.manifest
+        labels: dict[str, int] = {}
+        for record in bundle.clips():
+            key = record.label or "(none)"
+            labels[key] = labels.get(key, 0) + 1
     _print({"index": str(index), "clips": len(bundle), "labels": labels, "manifest": manifest})
 
 
@@ -111,7 +98,7 @@ def search(
     tag: Annotated[list[str] | None, typer.Option(help="Only clips with these tags")] = None,
     min_duration: Annotated[float | None, typer.Option(help="Seconds")] = None,
     max_duration: Annotated[float | None, typer.Option(help="Seconds")] = None,
-    as_json: Annotated[bool, typer.Option("--json", help="Print JSON")] = False,
+    as_json: JsonOption = False,
 ) -> None:
     """The clips of the library that move most like QUERY."""
     from indexer.catalog import ClipFilter
@@ -125,16 +112,13 @@ def search(
         filters = ClipFilter(
             label=label, tags=tuple(tag or ()), min_duration=min_duration, max_duration=max_duration
         )
-    try:
-        with LibraryIndex(index) as library:
-            hits, timings = library.search(
-                load_clip(query).motion,
-                k=k,
-                method=method,
-                filters=filters,
-            )
-    except MotionError as exc:
-        raise _fail(exc) from exc
+    with LibraryIndex(index) as library:
+        hits, timings = library.search(
+            load_clip(query).motion,
+            k=k,
+            method=method,
+            filters=filters,
+        )
     result = {
         "query": str(query),
         "method": method,
@@ -155,5 +139,5 @@ def search(
             f"{hit.duration_s:.2f}",
             Path(hit.source_path).name,
         )
-    Console().print(table)
-    Console().print(f"{timings['total_ms']:.1f} ms")
+    console.print(table)
+    console.print(f"{timings['total_ms']:.1f} ms")

@@ -4,30 +4,26 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
-from rich.console import Console
 from rich.table import Table
+
+from mocap_cli.common import console
+from mocap_common.settings import DEFAULT_DATABASE_URL
+
+if TYPE_CHECKING:
+    from sqlalchemy.engine import Engine
+
 
 keys_app = typer.Typer(
     help="API keys (stored hashed; a key's token is shown once).", no_args_is_help=True
 )
-err_console = Console(stderr=True)
 
 DatabaseOption = Annotated[
     str | None,
-    typer.Option("--database-url", help="Default: $MOCAP_DATABASE_URL or sqlite:///var/mocap.db"),
+    typer.Option("--database-url", help=f"Default: $MOCAP_DATABASE_URL or {DEFAULT_DATABASE_URL}"),
 ]
-
-
-def _settings(database_url: str | None, **extra: object) -> object:
-    from service.settings import Settings
-
-    values = {k: v for k, v in extra.items() if v is not None}
-    if database_url is not None:
-        values["database_url"] = database_url
-    return Settings(**values)  # type: ignore[arg-type]
 
 
 def serve(
@@ -44,18 +40,16 @@ def serve(
     """Run the HTTP and websocket server (and the embedded job worker)."""
     import uvicorn
 
+    from mocap_common.settings import load_settings
     from service.app import create_app
-    from service.settings import Settings
 
-    settings = _settings(database_url, index_dir=index, data_dir=data_dir)
-    assert isinstance(settings, Settings)
+    settings = load_settings(database_url=database_url, index_dir=index, data_dir=data_dir)
     if workers == 1:
         uvicorn.run(create_app(settings), host=host, port=port, log_level=log_level)
     else:
         import os
 
-        for name, value in settings.model_dump(exclude_none=True).items():
-            os.environ[f"MOCAP_{name.upper()}"] = str(value)
+        os.environ.update(settings.environment())
         uvicorn.run(
             "service.app:create_app",
             factory=True,
@@ -66,13 +60,11 @@ def serve(
         )
 
 
-def _engine(database_url: str | None):  # type: ignore[no-untyped-def]
+def _engine(database_url: str | None) -> Engine:
+    from mocap_common.settings import load_settings
     from service.app import prepare_database
-    from service.settings import Settings
 
-    settings = _settings(database_url)
-    assert isinstance(settings, Settings)
-    return prepare_database(settings.database_url)
+    return prepare_database(load_settings(database_url=database_url).database_url)
 
 
 @keys_app.command("create")
@@ -90,13 +82,8 @@ def create(
 ) -> None:
     """Create a key and print its token (shown only this once)."""
     from service.api_keys import create_key
-    from service.errors import ServiceError
 
-    try:
-        key, token = create_key(engine=_engine(database_url), name=name, scopes=scope or ["search"])
-    except ServiceError as exc:
-        err_console.print(f"[red]error[/red] ({exc.kind}): {exc.detail}")
-        raise typer.Exit(2) from exc
+    key, token = create_key(engine=_engine(database_url), name=name, scopes=scope or ["search"])
     if token_file is not None:
         token_file.parent.mkdir(parents=True, exist_ok=True)
         token_file.touch(mode=0o600)
@@ -131,7 +118,7 @@ def list_command(
             k.last_used_at.strftime("%Y-%m-%d %H:%M") if k.last_used_at else "",
             k.revoked_at.strftime("%Y-%m-%d %H:%M") if k.revoked_at else "",
         )
-    Console().print(table)
+    console.print(table)
 
 
 @keys_app.command("revoke")
@@ -141,11 +128,6 @@ def revoke(
 ) -> None:
     """Revoke a key: requests with it get 401 (within the server's key cache time, 5 s)."""
     from service.api_keys import revoke_key
-    from service.errors import ServiceError
 
-    try:
-        key = revoke_key(engine=_engine(database_url), key_id=key_id)
-    except ServiceError as exc:
-        err_console.print(f"[red]error[/red] ({exc.kind}): {exc.detail}")
-        raise typer.Exit(2) from exc
+    key = revoke_key(engine=_engine(database_url), key_id=key_id)
     typer.echo(f"revoked {key.id} ({key.name})")

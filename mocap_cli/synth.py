@@ -10,20 +10,19 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-from motion.errors import MotionError
+from mocap_cli.common import (
+    ClassColumnOption,
+    FullJsonOption,
+    SynthModelOption,
+    TrainingClipsArgument,
+    err_console,
+)
 
 synth_app = typer.Typer(
     help="Motion variation synthesis (SLFM, thesis Ch. 4).", no_args_is_help=True
 )
-_err = Console(stderr=True)
-
-
-def _fail(exc: MotionError) -> typer.Exit:
-    _err.print(f"[red]error[/red] ({exc.kind}): {exc}", highlight=False, soft_wrap=True)
-    return typer.Exit(code=2)
 
 
 @contextmanager
@@ -33,7 +32,7 @@ def _bar(description: str) -> Iterator[Callable[[str, float], None]]:
         TextColumn("{task.description}"),
         BarColumn(),
         TimeElapsedColumn(),
-        console=_err,
+        console=err_console,
         transient=True,
     ) as bar:
         task = bar.add_task(description, total=1.0)
@@ -56,12 +55,9 @@ def train_command(
     from worker.synthesis.api import train
 
     params = {"max_iter": max_iter, "n_inducing": inducing}
-    try:
-        with _bar("training") as update:
-            fitted = train(clips=clips, model_out=model, seed=seed, progress=update, params=params)
-    except MotionError as exc:
-        raise _fail(exc) from exc
-    _err.print(
+    with _bar("training") as update:
+        fitted = train(clips=clips, model_out=model, seed=seed, progress=update, params=params)
+    err_console.print(
         f"trained on {len(clips)} clips ({fitted.n_training_frames_} frames) in "
         f"{fitted.train_seconds_:.1f} s; wrote {model}"
     )
@@ -69,7 +65,7 @@ def train_command(
 
 @synth_app.command("sample")
 def sample_command(
-    model: Annotated[Path, typer.Option("--model", help="Model file from `mocap synth train`")],
+    model: SynthModelOption,
     out: Annotated[Path, typer.Option("--out", help="Folder for the variants")],
     variants: Annotated[int, typer.Option(min=1, max=10_000)] = 10,
     seconds: Annotated[float, typer.Option(min=0.2, max=3600.0)] = 5.0,
@@ -82,65 +78,59 @@ def sample_command(
     from worker.synthesis.api import acceptance_summary, sample_variants
     from worker.synthesis.model import MotionSynthesisModel
 
-    try:
-        fitted = MotionSynthesisModel.load(model)
-        with _bar("sampling") as update:
-            written = sample_variants(
-                model=fitted,
-                variants=variants,
-                seconds=seconds,
-                seed=seed,
-                out_dir=out,
-                progress=update,
-                compact=compact,
-            )
-    except MotionError as exc:
-        raise _fail(exc) from exc
+    fitted = MotionSynthesisModel.load(model)
+    with _bar("sampling") as update:
+        written = sample_variants(
+            model=fitted,
+            variants=variants,
+            seconds=seconds,
+            seed=seed,
+            out_dir=out,
+            progress=update,
+            compact=compact,
+        )
     counts = acceptance_summary(written)
-    _err.print(
+    err_console.print(
         f"wrote {counts['variants']} variants to {out} ({counts['rejected_draws']} draws rejected "
         f"by the acceptance test, {counts['unaccepted_variants']} variants never passed it)"
     )
 
 
 def eval_synthesis(
-    clips: Annotated[list[Path], typer.Argument(help="Training BVH clips")],
+    clips: TrainingClipsArgument,
     library: Annotated[Path, typer.Option("--library", help="Labelled library folder")],
     labels: Annotated[Path, typer.Option("--labels", help="Labels CSV with a 'file' column")],
     out: Annotated[Path, typer.Option("--out", help="Folder for JSON, PNG and variants")],
-    label_column: Annotated[str, typer.Option(help="Column holding the class")] = "label",
+    label_column: ClassColumnOption = "label",
     variants: Annotated[int, typer.Option(min=2, max=1000)] = 20,
     seconds: Annotated[
         float | None, typer.Option(help="Variant length (default: mean training length)")
     ] = None,
     seed: Annotated[int, typer.Option()] = 0,
-    as_json: Annotated[bool, typer.Option("--json", help="Print the full JSON")] = False,
+    as_json: FullJsonOption = False,
 ) -> None:
     """Variation (eq. 4.5), class kept, jerk, foot sliding and novelty of the variants, as JSON."""
     from worker.synthesis.evaluation import run_synthesis_eval
 
-    try:
-        with _bar("synthesis evaluation") as update:
-            result = run_synthesis_eval(
-                clips,
-                library=library,
-                labels=labels,
-                label_column=label_column,
-                variants=variants,
-                seconds=seconds,
-                seed=seed,
-                out_dir=out,
-                progress=update,
-            )
-    except MotionError as exc:
-        raise _fail(exc) from exc
+    with _bar("synthesis evaluation") as update:
+        result = run_synthesis_eval(
+            clips,
+            library=library,
+            labels=labels,
+            label_column=label_column,
+            variants=variants,
+            seconds=seconds,
+            seed=seed,
+            out_dir=out,
+            progress=update,
+        )
     (out / "synthesis.json").write_text(json.dumps(result, indent=2))
     printed = result if as_json else {k: v for k, v in result.items() if k != "jerk_cm_s3"}
     sys.stdout.write(json.dumps(printed, indent=2) + "\n")
 
 
 def bench_synthesis(
-    clips: Annotated[list[Path], typer.Argument(help="Training BVH clips")],
+    clips: TrainingClipsArgument,
     seconds: Annotated[float, typer.Option(help="Length of each timed variant")] = 10.0,
     repeats: Annotated[int, typer.Option(min=1, max=50, help="Timed variants")] = 5,
     train_repeats: Annotated[int, typer.Option(min=1, max=20, help="Timed trainings")] = 3,
@@ -148,10 +138,7 @@ def bench_synthesis(
     """Training and sampling time (medians), exact-versus-VFE SLFM baseline, machine (JSON)."""
     from worker.synthesis.bench import bench
 
-    try:
-        result = bench(clips, seconds=seconds, repeats=repeats, train_repeats=train_repeats)
-    except MotionError as exc:
-        raise _fail(exc) from exc
+    result = bench(clips, seconds=seconds, repeats=repeats, train_repeats=train_repeats)
     sys.stdout.write(json.dumps(result, indent=2) + "\n")
 
 
@@ -169,12 +156,12 @@ def sample_data_command(
         paths = write_sample_set(out, label=label, n=clips, seed=seed)
     except ValueError as exc:
         raise typer.BadParameter(str(exc)) from exc
-    _err.print(f"wrote {len(paths)} {label} clips to {out}")
+    err_console.print(f"wrote {len(paths)} {label} clips to {out}")
 
 
 @synth_app.command("filmstrips")
 def filmstrips_command(
-    model: Annotated[Path, typer.Option("--model", help="Model file from `mocap synth train`")],
+    model: SynthModelOption,
     clip: Annotated[Path, typer.Option("--clip", help="A training clip to show beside them")],
     out: Annotated[Path, typer.Option("--out", help="Folder for the PNGs")],
     variants: Annotated[int, typer.Option(min=1, max=20)] = 3,
@@ -201,21 +188,18 @@ def filmstrips_command(
 
     from motion.clip import BvhClip as BvhClipType
 
-    try:
-        fitted = MotionSynthesisModel.load(model)
-        train = read_bvh(clip)
-        out.mkdir(parents=True, exist_ok=True)
-        strip(train, out / "training.png", f"training clip {clip.name}")
-        n = train.n_frames if seconds is None else round(seconds / fitted.structure_.frame_time)
-        pngs = [out / "training.png"]
-        for i in range(variants):
-            variant = fitted.sample(max(n, 4), np.random.default_rng([seed, i]))
-            pngs.append(out / f"variant_{i:03d}.png")
-            strip(variant, pngs[-1], f"variant {i} (seed {seed})")
-        _stack_pngs(pngs, out / "comparison.png")
-    except MotionError as exc:
-        raise _fail(exc) from exc
-    _err.print(f"wrote {variants + 1} filmstrips and comparison.png to {out}")
+    fitted = MotionSynthesisModel.load(model)
+    train = read_bvh(clip)
+    out.mkdir(parents=True, exist_ok=True)
+    strip(train, out / "training.png", f"training clip {clip.name}")
+    n = train.n_frames if seconds is None else round(seconds / fitted.structure_.frame_time)
+    pngs = [out / "training.png"]
+    for i in range(variants):
+        variant = fitted.sample(max(n, 4), np.random.default_rng([seed, i]))
+        pngs.append(out / f"variant_{i:03d}.png")
+        strip(variant, pngs[-1], f"variant {i} (seed {seed})")
+    _stack_pngs(pngs, out / "comparison.png")
+    err_console.print(f"wrote {variants + 1} filmstrips and comparison.png to {out}")
 
 
 def _stack_pngs(paths: list[Path], out: Path) -> None:

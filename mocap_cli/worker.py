@@ -18,55 +18,35 @@ from typing import Annotated
 
 import typer
 
-DatabaseUrl = Annotated[
-    str, typer.Option("--database-url", envvar="MOCAP_DATABASE_URL", help="Jobs database")
-]
-DataDir = Annotated[
-    Path, typer.Option("--data-dir", envvar="MOCAP_DATA_DIR", help="Uploads and job results")
-]
-IndexDir = Annotated[
-    Path, typer.Option("--index-dir", envvar="MOCAP_INDEX_DIR", help="The index bundle")
-]
-
 
 def worker_command(
-    database_url: DatabaseUrl = "sqlite:///var/mocap.db",
-    data_dir: DataDir = Path("var/data"),
-    index_dir: IndexDir = Path("var/index"),
+    database_url: Annotated[
+        str | None, typer.Option(help="Jobs database (default: $MOCAP_DATABASE_URL)")
+    ] = None,
+    data_dir: Annotated[
+        Path | None, typer.Option(help="Uploads and job results (default: $MOCAP_DATA_DIR)")
+    ] = None,
+    index_dir: Annotated[
+        Path | None, typer.Option(help="The index bundle (default: $MOCAP_INDEX_DIR)")
+    ] = None,
     broker_url: Annotated[
         str | None,
-        typer.Option(
-            "--broker-url",
-            envvar="MOCAP_BROKER_URL",
-            help="redis://… to consume Dramatiq messages; unset: poll the database",
-        ),
+        typer.Option(help="redis://… to consume Dramatiq messages; unset: poll the database"),
     ] = None,
-    namespace: Annotated[
-        str, typer.Option(envvar="MOCAP_BROKER_NAMESPACE", help="Redis key prefix")
-    ] = "mocap",
-    queue: Annotated[str, typer.Option(envvar="MOCAP_JOBS_QUEUE", help="Dramatiq queue")] = (
-        "mocap-jobs"
-    ),
-    threads: Annotated[
-        int, typer.Option(min=1, max=64, envvar="MOCAP_WORKER_THREADS", help="Dramatiq threads")
-    ] = 2,
-    processes: Annotated[
-        int,
-        typer.Option(min=1, max=64, envvar="MOCAP_WORKER_PROCESSES", help="Local processes"),
-    ] = 1,
-    lease_s: Annotated[
-        float, typer.Option(min=0.5, envvar="MOCAP_JOB_LEASE_S", help="Lease per claim (s)")
-    ] = 30.0,
+    namespace: Annotated[str | None, typer.Option(help="Redis key prefix")] = None,
+    queue: Annotated[str | None, typer.Option(help="Dramatiq queue")] = None,
+    threads: Annotated[int | None, typer.Option(min=1, max=64, help="Dramatiq threads")] = None,
+    processes: Annotated[int | None, typer.Option(min=1, max=64, help="Local processes")] = None,
+    lease_s: Annotated[float | None, typer.Option(min=0.5, help="Lease per claim (s)")] = None,
     sweep_interval_s: Annotated[
-        float, typer.Option(min=0.1, envvar="MOCAP_JOB_SWEEP_S", help="Lease sweep period (s)")
-    ] = 5.0,
+        float | None, typer.Option(min=0.1, help="Lease sweep period (s)")
+    ] = None,
     poll_interval_s: Annotated[
         float, typer.Option(min=0.05, help="Local mode: longest idle wait (s)")
     ] = 0.5,
     requeue_after_s: Annotated[
-        float,
-        typer.Option(min=0.5, envvar="MOCAP_JOB_RESEND_S", help="Re-send unclaimed jobs (s)"),
-    ] = 60.0,
+        float | None, typer.Option(min=0.5, help="Re-send unclaimed jobs (s)")
+    ] = None,
     tasks: Annotated[
         list[str] | None,
         typer.Option("--tasks", envvar="MOCAP_TASK_MODULES", help="Extra task modules"),
@@ -81,20 +61,36 @@ def worker_command(
     Both also sweep: jobs whose worker died (lease expired) are re-queued or declared dead.
     SIGTERM or Ctrl-C stops after the jobs in progress.
     """
+    from mocap_common.settings import load_settings
+    from mocap_db.migrations import upgrade_database
     from worker.jobs.local import WorkerSettings, run_worker_loop, start_local_worker
-    from worker.migrations import upgrade_database
 
+    # The environment (MOCAP_*, the same variables the server reads), then the options given.
+    config = load_settings(
+        database_url=database_url,
+        data_dir=data_dir,
+        index_dir=index_dir,
+        broker_url=broker_url,
+        broker_namespace=namespace,
+        jobs_queue=queue,
+        worker_threads=threads,
+        worker_processes=processes,
+        job_lease_s=lease_s,
+        job_sweep_s=sweep_interval_s,
+        job_resend_s=requeue_after_s,
+    )
+    jobs = config.jobs
     level = getattr(logging, log_level.upper(), logging.INFO)
     logging.basicConfig(level=level, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     if migrate:
-        upgrade_database(database_url)
+        upgrade_database(config.database_url)
     settings = WorkerSettings(
-        database_url=database_url,
-        data_dir=data_dir.resolve(),
-        index_dir=index_dir.resolve(),
-        lease_s=lease_s,
+        database_url=config.database_url,
+        data_dir=config.data_dir.resolve(),
+        index_dir=config.index_dir.resolve(),
+        lease_s=jobs.job_lease_s,
         poll_interval_s=poll_interval_s,
-        sweep_interval_s=sweep_interval_s,
+        sweep_interval_s=jobs.job_sweep_s,
         task_modules=tuple(tasks or ()),
     )
     stop = threading.Event()
@@ -107,36 +103,36 @@ def worker_command(
 
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
-    if broker_url:
+    if jobs.broker_url:
         from worker.jobs.dramatiq_backend import run_dramatiq_worker
 
         run_dramatiq_worker(
             settings,
-            broker_url=broker_url,
-            namespace=namespace,
-            queue_name=queue,
-            threads=threads,
-            requeue_after_s=requeue_after_s,
+            broker_url=jobs.broker_url,
+            namespace=jobs.broker_namespace,
+            queue_name=jobs.jobs_queue,
+            threads=jobs.worker_threads,
+            requeue_after_s=jobs.job_resend_s,
             stop=stop,
         )
-    elif processes == 1:
+    elif jobs.worker_processes == 1:
         run_worker_loop(settings, should_stop=stop.is_set, wait=stop.wait)
     else:
         handle = start_local_worker(
-            database_url=database_url,
+            database_url=settings.database_url,
             data_dir=settings.data_dir,
             index_dir=settings.index_dir,
-            processes=processes,
-            lease_s=lease_s,
+            processes=jobs.worker_processes,
+            lease_s=settings.lease_s,
             poll_interval_s=poll_interval_s,
-            sweep_interval_s=sweep_interval_s,
+            sweep_interval_s=settings.sweep_interval_s,
             task_modules=settings.task_modules,
             log_level=level,
         )
         while not stop.wait(1.0):
             if not handle.is_alive():
                 raise typer.Exit(code=1)
-        handle.stop(timeout=lease_s)
+        handle.stop(timeout=settings.lease_s)
 
 
 class BenchMode(StrEnum):

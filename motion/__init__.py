@@ -5,4 +5,4 @@ Arrays flow one way: ``formats`` (read) → ``kinematics`` (joint positions) →
 Nothing in this package knows about HTTP or databases.
 """
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"

@@ -1,14 +1,14 @@
-"""One error hierarchy for the domain core; the service maps each kind to an HTTP status."""
+"""The domain core's errors, one tree under MotionError; the server maps each class to a status."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+from mocap_common.errors import DomainError
 
-class MotionError(Exception):
+
+class MotionError(DomainError):
     """Base class of every error the domain core raises on purpose."""
-
-    kind = "MotionError"
 
 
 class MotionFormatError(MotionError):
@@ -23,8 +23,6 @@ class MotionFormatError(MotionError):
     line : int, optional
         1-based line number where the problem was found.
     """
-
-    kind = "MotionFormatError"
 
     def __init__(self, reason: str, *, file: str | Path | None = None, line: int | None = None):
         self.reason = reason
@@ -42,13 +40,9 @@ class MotionFormatError(MotionError):
 class LimitExceededError(MotionFormatError):
     """An input that is larger than a configured limit (size, joints, frames, nesting)."""
 
-    kind = "LimitExceeded"
-
 
 class SkeletonMappingError(MotionError):
     """A source skeleton that cannot be mapped onto the common 20-joint skeleton."""
-
-    kind = "SkeletonMappingError"
 
     def __init__(self, reason: str, *, missing: list[str] | None = None):
         self.missing = list(missing or [])
@@ -60,5 +54,3 @@ class SkeletonMappingError(MotionError):
 
 class NormalisationError(MotionError):
     """A motion that cannot be normalised (for example: no valid frame at all)."""
-
-    kind = "NormalisationError"

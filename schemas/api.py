@@ -23,13 +23,24 @@ class ErrorBody(BaseModel):
     model_config = ConfigDict(
         json_schema_extra={
             "examples": [
-                {"error": "MotionFormatError", "detail": "query.bvh:12: expected 'ROOT'"},
+                {
+                    "error": "MotionFormat",
+                    "detail": "query.bvh:12: expected 'ROOT'",
+                    "legacy_error": "MotionFormatError",
+                },
             ]
         }
     )
 
-    error: str = Field(description="The error kind, e.g. MotionFormatError, LimitExceeded")
+    error: str = Field(
+        description="The error kind: the error class's name without 'Error', e.g. MotionFormat, "
+        "LimitExceeded"
+    )
     detail: Any = Field(description="What is wrong, in words a user can act on")
+    legacy_error: str | None = Field(
+        default=None,
+        description="The kind's string in release 0.1, where it differs (kept for one release)",
+    )
 
 
 class ClipOut(BaseModel):

@@ -22,7 +22,7 @@ from sqlalchemy.orm import Session
 
 from schemas.api import SCOPES
 from service.errors import BadRequestError, NotFoundError, UnauthorisedError
-from worker.database import ApiKeyRecord
+from service.models import ApiKeyRecord
 
 _PREFIX = "mk_"
 

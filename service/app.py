@@ -14,6 +14,9 @@ from fastapi.openapi.utils import get_openapi
 from sqlalchemy.engine import Engine
 from starlette.concurrency import run_in_threadpool
 
+from mocap_common.settings import Settings
+from mocap_db import make_engine
+from mocap_db.migrations import upgrade_database
 from schemas.api import FramesSearchRequest
 from service.api_keys import KeyVerifier
 from service.body_limit import BodySizeLimitMiddleware
@@ -22,11 +25,8 @@ from service.index_holder import IndexHolder
 from service.metrics import Metrics, MetricsMiddleware
 from service.rate_limit import RateLimiter
 from service.routers import clips, health, jobs, library, search, stream
-from service.settings import Settings
 from service.state import AppState
-from worker.database import make_engine
 from worker.jobs.runtime import start_jobs_runtime
-from worker.migrations import upgrade_database
 
 log = logging.getLogger("mocap.service")
 
@@ -97,20 +97,17 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         if settings.correction_model is not None:
             from worker.correction.model import CorrectionModel
 
-            state.extras["corrector_factory"] = CorrectionModel.load(
-                settings.correction_model
-            ).corrector
+            state.corrector_factory = CorrectionModel.load(settings.correction_model).corrector
         runtime = start_jobs_runtime(
             database_url=settings.database_url,
             data_dir=settings.data_dir,
             index_dir=settings.index_dir,
-            broker_url=settings.broker_url,
-            local_worker=settings.local_worker,
-            namespace=settings.broker_namespace,
-            queue_name=settings.jobs_queue,
+            broker_url=settings.jobs.broker_url,
+            local_worker=settings.jobs.local_worker,
+            namespace=settings.jobs.broker_namespace,
+            queue_name=settings.jobs.jobs_queue,
         )
-        state.extras["enqueuer"] = runtime.enqueuer
-        state.extras["jobs_mode"] = runtime.mode
+        state.enqueuer = runtime.enqueuer
         app.state.mocap = state
         watcher = asyncio.create_task(_watch_index(holder, settings.index_reload_s))
         try:

@@ -32,12 +32,12 @@ import numpy as np
 
 from indexer.bench_query import grow_bundle
 from indexer.library_index import LibraryIndex, build_index, load_clip, read_labels
+from mocap_common.settings import Settings
 from motion.pipeline import read_normalised
 from motion.sample_data import generate_library
 from service.api_keys import create_key
 from service.app import prepare_database
-from service.search import search_upload
-from service.settings import Settings
+from service.search import query_limits, search_upload
 
 Progress = Callable[[str], None]
 
@@ -136,7 +136,7 @@ class _Server:
 def _baseline(index: Path, bodies: list[tuple[str, bytes]], rounds: int) -> dict[str, float]:
     """What the server does for one upload, called directly: read, normalise, search."""
     times = []
-    limits = Settings().read_limits()
+    limits = query_limits(Settings())
     with LibraryIndex(index) as library:
         for i in range(rounds + 5):
             name, data = bodies[i % len(bodies)]

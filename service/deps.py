@@ -10,10 +10,10 @@ from fastapi.security import APIKeyHeader
 from sqlalchemy.engine import Engine
 
 from indexer.library_index import LibraryIndex
+from mocap_common.settings import Settings
 from service.api_keys import ApiKey
 from service.errors import ForbiddenError, RateLimitedError
 from service.index_holder import IndexHolder
-from service.settings import Settings
 from service.state import AppState
 
 _key_header = APIKeyHeader(

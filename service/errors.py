@@ -1,8 +1,10 @@
 """One error hierarchy for the server, and the one handler that renders every error.
 
-Every error response has the body ``{"error": "<Kind>", "detail": "..."}``. Domain errors
-(:class:`motion.errors.MotionError` and the index bundle's subclasses) keep their own kind; the
-table :data:`STATUS_BY_KIND` says which HTTP status each kind gets.
+Every error response has the body ``{"error": "<Kind>", "detail": "..."}``, where the kind is the
+error class's name without ``Error`` (:mod:`mocap_common.errors`); kinds renamed by that rule
+also carry ``"legacy_error"`` (release 0.1's string) for one release. The server's own errors
+carry their status; the domain's (:class:`~motion.errors.MotionError`, the indexer's, the
+jobs') get theirs from :data:`STATUS_BY_ERROR`, by class: the nearest listed ancestor wins.
 """
 
 from __future__ import annotations
@@ -15,16 +17,34 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from motion.errors import MotionError
-from worker.jobs.errors import JobError
+from indexer.errors import (
+    BundleError,
+    BundleLockedError,
+    ClipNotFoundError,
+    DuplicateClipError,
+    QueryTooShortError,
+)
+from mocap_common.errors import LEGACY_KINDS, DomainError
+from motion.errors import LimitExceededError, MotionError
+from worker.jobs.errors import (
+    BatchTooLargeError,
+    IdempotencyConflictError,
+    InvalidCursorError,
+    InvalidJobParametersError,
+    JobError,
+    JobNotCancellableError,
+    JobNotFinishedError,
+    JobNotFoundError,
+    JobResultUnavailableError,
+    UnknownJobKindError,
+)
 
 log = logging.getLogger("mocap.service")
 
 
-class ServiceError(Exception):
+class ServiceError(DomainError):
     """Base of the errors the server raises on purpose; ``status`` is the HTTP status."""
 
-    kind = "ServiceError"
     status = 400
 
     def __init__(self, detail: str, *, headers: dict[str, str] | None = None) -> None:
@@ -34,75 +54,93 @@ class ServiceError(Exception):
 
 
 class UnauthorisedError(ServiceError):
-    kind = "Unauthorised"
     status = 401
 
 
 class ForbiddenError(ServiceError):
-    kind = "Forbidden"
     status = 403
 
 
 class NotFoundError(ServiceError):
-    kind = "NotFound"
     status = 404
 
 
 class PayloadTooLargeError(ServiceError):
-    kind = "PayloadTooLarge"
     status = 413
 
 
 class UnsupportedMediaTypeError(ServiceError):
-    kind = "UnsupportedMediaType"
     status = 415
 
 
 class BadRequestError(ServiceError):
-    kind = "BadRequest"
     status = 400
 
 
-class InvalidBodyError(ServiceError):
-    kind = "ValidationError"
+class InvalidRequestError(ServiceError):
+    """A request whose parameters or body fail validation."""
+
     status = 422
 
 
 class RateLimitedError(ServiceError):
-    kind = "RateLimited"
     status = 429
 
 
 class NotReadyError(ServiceError):
-    kind = "NotReady"
     status = 503
 
 
-STATUS_BY_KIND: dict[str, int] = {
-    "MotionFormatError": 422,
-    "LimitExceeded": 413,
-    "SkeletonMappingError": 422,
-    "NormalisationError": 422,
-    "QueryTooShort": 422,
-    "ClipNotFound": 404,
-    "DuplicateClip": 409,
-    "BundleLocked": 503,
-    "CorruptBundle": 503,
-    "BundleError": 503,
-    "JobNotFound": 404,
-    "UnknownJobKind": 404,
-    "InvalidJobParameters": 422,
-    "JobNotFinished": 409,
-    "IdempotencyConflict": 409,
-    "JobResultUnavailable": 410,
-    "JobNotCancellable": 409,
-    "BatchTooLarge": 413,
-    "InvalidCursor": 422,
+class MethodNotAllowedError(ServiceError):
+    status = 405
+
+
+class HTTPStatusError(ServiceError):
+    """Any other HTTP error raised by the framework (its own status)."""
+
+
+class InternalError(ServiceError):
+    """An unexpected failure; its detail is logged, never sent."""
+
+    status = 500
+
+
+STATUS_BY_ERROR: dict[type[DomainError], int] = {
+    MotionError: 422,
+    LimitExceededError: 413,
+    QueryTooShortError: 422,
+    BundleError: 503,
+    ClipNotFoundError: 404,
+    DuplicateClipError: 409,
+    JobError: 500,  # the worker-side ones (lease lost, time limit) never reach a client
+    JobNotFoundError: 404,
+    UnknownJobKindError: 404,
+    InvalidJobParametersError: 422,
+    JobNotFinishedError: 409,
+    IdempotencyConflictError: 409,
+    JobResultUnavailableError: 410,
+    JobNotCancellableError: 409,
+    BatchTooLargeError: 413,
+    InvalidCursorError: 422,
 }
+"""HTTP status of each domain error class; a class not listed takes its nearest listed base's."""
+
+
+def status_for(cls: type[BaseException]) -> int:
+    """The HTTP status of an error class (500 for anything that is not a domain error)."""
+    if issubclass(cls, ServiceError):
+        return cls.status
+    for base in cls.__mro__:
+        if base in STATUS_BY_ERROR:
+            return STATUS_BY_ERROR[base]
+    return InternalError.status
 
 
 def error_body(kind: str, detail: Any) -> dict[str, Any]:
-    return {"error": kind, "detail": detail}
+    body = {"error": kind, "detail": detail}
+    if kind in LEGACY_KINDS:
+        body["legacy_error"] = LEGACY_KINDS[kind]
+    return body
 
 
 def _json(
@@ -111,16 +149,12 @@ def _json(
     return JSONResponse(error_body(kind, detail), status_code=status, headers=headers)
 
 
-def status_of(exc: Exception) -> tuple[int, str]:
+def status_of(exc: BaseException) -> tuple[int, str]:
     """The HTTP status and kind of any error the server may see."""
-    if isinstance(exc, ServiceError):
-        return exc.status, exc.kind
-    kind = str(getattr(exc, "kind", type(exc).__name__))
-    if isinstance(exc, MotionError):
-        return STATUS_BY_KIND.get(kind, 422), kind
-    if kind in STATUS_BY_KIND:
-        return STATUS_BY_KIND[kind], kind
-    return 500, "InternalError"
+    status = status_for(type(exc))
+    if isinstance(exc, DomainError) and (status < 500 or status == 503):
+        return status, exc.kind
+    return status, InternalError.kind
 
 
 def install_error_handlers(app: FastAPI) -> None:
@@ -130,9 +164,9 @@ def install_error_handlers(app: FastAPI) -> None:
         status, kind = status_of(exc)
         if status >= 500 and status != 503:
             log.exception("unhandled error on %s %s", request.method, request.url.path)
-            return _json(500, "InternalError", "an unexpected error occurred; it was logged")
+            return _json(500, kind, "an unexpected error occurred; it was logged")
         headers = exc.headers if isinstance(exc, ServiceError) else None
-        if kind == "BundleLocked":
+        if isinstance(exc, BundleLockedError):
             headers = {"Retry-After": "2"}
         return _json(
             status, kind, str(exc.detail if isinstance(exc, ServiceError) else exc), headers
@@ -144,18 +178,15 @@ def install_error_handlers(app: FastAPI) -> None:
             {"loc": list(e.get("loc", ())), "msg": str(e.get("msg", "")), "type": e.get("type")}
             for e in exc.errors()
         ]
-        return _json(422, "ValidationError", detail)
+        return _json(422, InvalidRequestError.kind, detail)
 
     async def http_error(request: Request, exc: Exception) -> JSONResponse:
         assert isinstance(exc, StarletteHTTPException)
-        kind = {404: "NotFound", 405: "MethodNotAllowed", 400: "BadRequest"}.get(
-            exc.status_code, "HTTPError"
-        )
+        by_status = {404: NotFoundError, 405: MethodNotAllowedError, 400: BadRequestError}
+        kind = by_status.get(exc.status_code, HTTPStatusError).kind
         return _json(exc.status_code, kind, exc.detail, dict(exc.headers or {}))
 
-    app.add_exception_handler(ServiceError, domain_error)
-    app.add_exception_handler(MotionError, domain_error)
-    app.add_exception_handler(JobError, domain_error)
+    app.add_exception_handler(DomainError, domain_error)
     app.add_exception_handler(RequestValidationError, validation_error)
     app.add_exception_handler(StarletteHTTPException, http_error)
     app.add_exception_handler(Exception, domain_error)

@@ -13,14 +13,13 @@ import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 from indexer.library_index import BuildReport, add_to_index, remove_from_index
+from motion.formats import MOTION_SUFFIXES
 from service.errors import BadRequestError
 from service.index_holder import IndexHolder
 
 _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
-MOTION_SUFFIXES = {".bvh", ".trc", ".jsonl", ".ndjson", ".txt"}
 
 
 @dataclass(frozen=True)
@@ -92,7 +91,3 @@ def remove_clips(*, holder: IndexHolder, ids: Sequence[int]) -> list[int]:
     remove_from_index(list(ids), holder.index_dir)
     holder.reload()
     return list(ids)
-
-
-def report_dict(report: BuildReport) -> dict[str, Any]:
-    return report.as_dict()

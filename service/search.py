@@ -11,6 +11,7 @@ from typing import Any
 from indexer.catalog import ClipFilter
 from indexer.engine import DEFAULT_METHOD, METHODS, Method
 from indexer.library_index import Hit, LibraryIndex, load_clip
+from mocap_common.settings import Settings
 from motion.clip import PointMotion
 from motion.errors import MotionFormatError
 from motion.formats.kinect_jsonl import frames_from_records
@@ -20,6 +21,15 @@ from motion.normalise import NormalisedMotion, normalise
 from motion.pipeline import read_common
 from schemas.api import ClipFilterIn
 from service.errors import BadRequestError, NotFoundError
+
+
+def query_limits(settings: Settings) -> ReadLimits:
+    """The reader bounds for one query or upload."""
+    return ReadLimits(
+        max_bytes=settings.max_upload_bytes,
+        max_frames=settings.max_query_frames,
+        max_joints=settings.max_query_joints,
+    )
 
 
 def check_method(method: str | None) -> Method:

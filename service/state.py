@@ -4,15 +4,16 @@ from __future__ import annotations
 
 import threading
 from dataclasses import dataclass, field
-from typing import Any
 
 from sqlalchemy.engine import Engine
 
+from mocap_common.settings import Settings
 from service.api_keys import KeyVerifier
 from service.index_holder import IndexHolder
 from service.metrics import Metrics
 from service.rate_limit import RateLimiter
-from service.settings import Settings
+from service.stream import CorrectorFactory
+from worker.jobs.enqueue import Enqueuer
 
 
 @dataclass
@@ -25,4 +26,7 @@ class AppState:
     limiter: RateLimiter
     ingest_lock: threading.Lock = field(default_factory=threading.Lock)
     stream_connections: int = 0
-    extras: dict[str, Any] = field(default_factory=dict)
+    enqueuer: Enqueuer | None = None
+    """Tells workers about submitted jobs (``None``: they poll the database)."""
+    corrector_factory: CorrectorFactory | None = None
+    """A new posture corrector per stream, when ``MOCAP_CORRECTION_MODEL`` is set."""

@@ -18,6 +18,7 @@ import numpy as np
 from motion.errors import MotionError
 from motion.formats.kinect_jsonl import validate_frame
 from motion.gestures import GestureRecogniser
+from service.errors import error_body
 
 Message = dict[str, Any]
 
@@ -241,7 +242,7 @@ class StreamSession:
 
 
 def _error(kind: str, detail: str) -> Message:
-    return {"type": "error", "error": kind, "detail": detail}
+    return {"type": "error", **error_body(kind, detail)}
 
 
 CorrectorFactory = Callable[[], FrameCorrector]

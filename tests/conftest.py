@@ -6,8 +6,9 @@ from pathlib import Path
 
 import pytest
 
-PROJECT_ROOT = Path(__file__).resolve().parents[1]
-SHARED_DATA = PROJECT_ROOT.parent / "shared" / "data"
+from tests.support.paths import SHARED_DATA
+
+pytest_plugins = ["tests.support.databases"]
 
 
 @pytest.fixture(scope="session")

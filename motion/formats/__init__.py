@@ -6,12 +6,12 @@ Formats: ``"bvh"`` (:mod:`.bvh`), ``"trc"`` (:mod:`.trc`), ``"kinect-jsonl"``
 The format is taken from the extension of ``name`` or of the path when it is a known one;
 otherwise (bytes without a name, an unknown extension, or ``.txt``, which says little) the
 beginning of the content decides. A ``.txt`` file whose content is not recognised is read as
-MSR Action3D, the only ``.txt`` format.
+MSR Action3D, the only ``.txt`` format. :func:`motion_files` finds motion files in folders.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Collection, Iterable
 from pathlib import Path
 
 from motion.clip import BvhClip, PointMotion
@@ -39,17 +39,62 @@ EXTENSIONS: dict[str, str] = {
     ".jsonl": "kinect-jsonl",
     ".ndjson": "kinect-jsonl",
 }
+# ``.txt`` is not in EXTENSIONS because detection sniffs such files before trusting the suffix.
+_SUFFIX_FORMATS: dict[str, str] = {**EXTENSIONS, ".txt": "msr-action3d"}
+MOTION_SUFFIXES: frozenset[str] = frozenset(_SUFFIX_FORMATS)
+"""Every file-name suffix (lower case) of a file of one of :data:`FORMATS`."""
 _SNIFF_BYTES = 64 * 1024
 
 __all__ = [
     "EXTENSIONS",
     "FORMATS",
+    "MOTION_SUFFIXES",
     "READERS",
     "Source",
     "detect_format",
+    "format_suffixes",
+    "motion_files",
     "read_motion",
     "sniff_format",
 ]
+
+
+def format_suffixes(*formats: str) -> frozenset[str]:
+    """The file-name suffixes (lower case) of files of the given formats.
+
+    Raises
+    ------
+    ValueError
+        For a name that is not one of :data:`FORMATS`.
+    """
+    unknown = [f for f in formats if f not in FORMATS]
+    if unknown:
+        raise ValueError(f"unknown format {unknown[0]!r}, expected one of {', '.join(FORMATS)}")
+    return frozenset(s for s, f in _SUFFIX_FORMATS.items() if f in formats)
+
+
+def motion_files(paths: Iterable[Path], suffixes: Collection[str] = MOTION_SUFFIXES) -> list[Path]:
+    """Expand folders into the motion files under them, keeping the order of ``paths``.
+
+    Parameters
+    ----------
+    paths : iterable of Path
+        Files, kept as given whatever their suffix, and folders, searched recursively.
+    suffixes : collection of str
+        Lower-case suffixes of the files to take from folders (default: all motion files).
+
+    Returns
+    -------
+    list of Path
+        Each folder's matches sorted, in place of the folder; duplicates are kept.
+    """
+    out: list[Path] = []
+    for path in paths:
+        if path.is_dir():
+            out.extend(sorted(p for p in path.rglob("*") if p.suffix.lower() in suffixes))
+        else:
+            out.append(path)
+    return out
 
 
 def _head(source: Source, display: str) -> str:

@@ -8,10 +8,10 @@ from fastapi import Query, Request
 from pydantic import Field
 from starlette.datastructures import UploadFile
 
+from mocap_common.settings import Settings
 from schemas.api import ClipFilterIn, ErrorBody
 from service.errors import BadRequestError, UnsupportedMediaTypeError
 from service.library_admin import Upload, safe_name
-from service.settings import Settings
 
 
 def errors(*codes: int) -> dict[int | str, dict[str, Any]]:

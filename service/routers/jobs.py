@@ -109,7 +109,7 @@ def submit(
         parameters=parameters,
         idempotency_key=idempotency_key,
         owner_key_id=key.id,
-        enqueuer=state.extras.get("enqueuer"),
+        enqueuer=state.enqueuer,
     )
     body = JobSubmitted(job=submission.job, created=submission.created)
     return JSONResponse(
@@ -133,7 +133,7 @@ def submit_many(kind: Kind, body: BatchRequest, state: StateDep, key: JobsKey) -
         engine=state.engine,
         specs=specs,
         owner_key_id=key.id,
-        enqueuer=state.extras.get("enqueuer"),
+        enqueuer=state.enqueuer,
     )
     return BatchSubmitted(jobs=[JobSubmitted(job=s.job, created=s.created) for s in submissions])
 

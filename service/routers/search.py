@@ -12,7 +12,7 @@ from starlette.datastructures import UploadFile
 from schemas.api import ClipFilterIn, FramesSearchRequest, SearchResponse
 from service import search as search_service
 from service.deps import IndexDep, SearchKey, SettingsDep, StateDep
-from service.errors import BadRequestError, InvalidBodyError, UnsupportedMediaTypeError
+from service.errors import BadRequestError, InvalidRequestError, UnsupportedMediaTypeError
 from service.routers.common import errors, filter_params
 
 router = APIRouter(prefix="/v1", tags=["search"])
@@ -74,7 +74,7 @@ async def search(
     k: Annotated[int, Query(ge=1, le=1000, description="Results to return")] = 20,
     method: Annotated[str | None, Query(max_length=40, description="Ranking method")] = None,
 ) -> dict[str, Any]:
-    limits = settings.read_limits()
+    limits = search_service.query_limits(settings)
     k = min(k, settings.max_k)
     content_type = request.headers.get("content-type", "").split(";")[0].strip().lower()
     if content_type == "multipart/form-data":
@@ -95,7 +95,7 @@ async def search(
         try:
             body = FramesSearchRequest.model_validate(raw)
         except ValidationError as exc:
-            raise InvalidBodyError(_validation_detail(exc)) from exc
+            raise InvalidRequestError(_validation_detail(exc)) from exc
         state.metrics.queries.labels("frames").inc()
         records = [f.model_dump() for f in body.frames]
         chosen_filters = body.filters if body.filters is not None else filters

@@ -25,7 +25,13 @@ from starlette.websockets import WebSocketDisconnect, WebSocketState
 from motion.errors import MotionError
 from service import search as search_service
 from service.deps import authorise
-from service.errors import RateLimitedError, ServiceError, UnauthorisedError, status_of
+from service.errors import (
+    RateLimitedError,
+    ServiceError,
+    UnauthorisedError,
+    error_body,
+    status_of,
+)
 from service.state import AppState
 from service.stream import Message, SearchRequest, StreamSession
 
@@ -152,7 +158,7 @@ class _Connection:
         except (MotionError, ServiceError) as exc:
             _status, kind = status_of(exc)
             detail = exc.detail if isinstance(exc, ServiceError) else str(exc)
-            self.send({"type": "error", "error": kind, "detail": detail})
+            self.send({"type": "error", **error_body(kind, detail)})
 
     async def sender(self) -> None:
         while True:
@@ -179,7 +185,7 @@ class _Connection:
 
 
 def _search(index: Any, request: SearchRequest, state: AppState) -> dict[str, Any]:
-    limits = state.settings.read_limits()
+    limits = search_service.query_limits(state.settings)
     motion = search_service.motion_from_frames(
         request.records, fps=None, limits=limits, name="capture"
     )
@@ -218,7 +224,7 @@ async def stream(websocket: WebSocket) -> None:
     state.stream_connections += 1
     state.metrics.ws_connections.inc()
     corrector = None
-    factory = state.extras.get("corrector_factory")
+    factory = state.corrector_factory
     if factory is not None:
         corrector = factory()
     session = StreamSession(

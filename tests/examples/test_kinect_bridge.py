@@ -41,7 +41,7 @@ from motion.formats.kinect_jsonl import write_kinect_jsonl
 from motion.formats.msr_action3d import MSR_JOINTS
 from motion.gestures import GestureRecogniser, synthesise_clap
 from motion.mapping import table_by_name
-from tests.motion.test_gestures import standing_pose
+from tests.motion.gestures.performer import standing_pose
 
 ROOT = Path(__file__).resolve().parents[2]
 BRIDGE = ROOT / "examples" / "kinect_bridge.py"

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import signal
@@ -20,47 +19,19 @@ import numpy as np
 import pytest
 
 from indexer import bundle as bundle_mod
-from indexer.bundle import (
+from indexer.bundle import IndexBundle, Metric, hash_file
+from indexer.catalog import ClipFilter
+from indexer.errors import (
     BundleError,
     BundleLockedError,
     ClipNotFoundError,
     CorruptBundleError,
     DuplicateClipError,
-    IndexBundle,
-    Metric,
-    hash_file,
 )
-from indexer.catalog import ClipFilter
 from motion.errors import MotionError
+from tests.support.bundles import D_SEQ, DIM, N_CLIPS, clip_kwargs, content_hash
 
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
-DIM = 6
-D_SEQ = 3
-N_CLIPS = 12
-LABELS = ("walk", "run", "jump")
-
-
-def content_hash(i: int) -> str:
-    return hashlib.sha256(f"clip-{i}".encode()).hexdigest()
-
-
-def clip_kwargs(i: int) -> dict[str, Any]:
-    """Deterministic arguments of ``writer.add`` for clip number ``i``."""
-    rng = np.random.default_rng(i)
-    frames = 30 + 10 * i
-    tags = ["mocap"] + (["outdoor"] if i % 2 else []) + (["fast"] if i % 3 == 0 else [])
-    return {
-        "source_path": f"/library/{LABELS[i % 3]}/take{i:02d}.bvh",
-        "content_hash": content_hash(i),
-        "label": LABELS[i % 3],
-        "tags": tags,
-        "skeleton": "cmu",
-        "fps": 30.0,
-        "frames": frames,
-        "vector": rng.standard_normal(DIM).astype(np.float32),
-        "sequence": rng.standard_normal((3 + i, D_SEQ)).astype(np.float32),
-        "extras": {"stpm": (np.arange(i, dtype=np.int64) * 7, np.full(i, 0.5, np.float32))},
-    }
 
 
 def build(path: Path, n: int = N_CLIPS, *, metric: Metric = "l2") -> Path:
@@ -426,7 +397,7 @@ KILL_AT = """
     import sys, time
     from pathlib import Path
     import indexer.bundle as b
-    from tests.indexer.test_bundle import clip_kwargs
+    from tests.support.bundles import clip_kwargs
 
     point, path, flag = sys.argv[1], Path(sys.argv[2]), Path(sys.argv[3])
     real = getattr(b, point)
@@ -595,7 +566,7 @@ UPDATER = """
     import json, sys, time
     from pathlib import Path
     from indexer.bundle import IndexBundle
-    from tests.indexer.test_bundle import clip_kwargs
+    from tests.support.bundles import clip_kwargs
 
     path, number, go = Path(sys.argv[1]), int(sys.argv[2]), Path(sys.argv[3])
     while not go.exists():

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from sklearn.base import clone
 
 from indexer.ksvd import KSVD
 
@@ -62,3 +63,12 @@ def test_save_and_load_round_trip_and_refuse_other_files(tmp_path: Path) -> None
 def test_empty_input_is_refused() -> None:
     with pytest.raises(ValueError, match="non-empty"):
         KSVD().fit(np.zeros((0, 5)))
+
+
+def test_clone_keeps_the_parameters_and_forgets_the_fit() -> None:
+    model = KSVD(n_atoms=12, n_nonzero=2, n_iter=2, max_frames=100, random_state=3, progress=True)
+    model.fit(_planted(200)[0])
+    twin = clone(model)
+    assert twin.get_params() == model.get_params()
+    assert "progress" not in twin.get_params() and twin.progress  # a run option, not a parameter
+    assert not hasattr(twin, "components_")

@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from indexer.library import LibraryError, load_labelled, parse_filters
+from indexer.errors import LibraryError
+from indexer.library import load_labelled, parse_filters
 from motion.errors import MotionFormatError
 from motion.formats.msr_action3d import MSR_JOINTS
 from motion.mapping import map_to_common

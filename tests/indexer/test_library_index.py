@@ -7,12 +7,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from indexer.bundle import CorruptBundleError, IndexBundle
+from indexer.bundle import IndexBundle
 from indexer.catalog import ClipFilter
 from indexer.engine import METHODS
+from indexer.errors import CorruptBundleError, QueryTooShortError
 from indexer.library_index import (
     LibraryIndex,
-    QueryTooShortError,
     add_to_index,
     build_index,
     load_clip,

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from indexer.errors import TooShortError
 from indexer.pyramid import (
     DescriptorMatrix,
-    TooShortError,
     encoded_frames,
     histogram_intersection,
     key_space,

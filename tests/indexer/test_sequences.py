@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from sklearn.base import clone
 
 from indexer.sequences import SequenceEncoder, resample
 from motion.pipeline import read_normalised
@@ -54,3 +55,8 @@ def test_save_load_round_trip(motions: list, tmp_path: Path) -> None:
     np.testing.assert_array_equal(back.sequence(motions[0]), enc.sequence(motions[0]))
     with pytest.raises(ValueError):
         SequenceEncoder.load(tmp_path / "missing.npz")
+
+
+def test_clone_keeps_the_parameters() -> None:
+    enc = SequenceEncoder(n_components=8, target_fps=10.0, n_keyframes=8, root_velocity=False)
+    assert clone(enc).get_params() == enc.get_params()

@@ -3,27 +3,20 @@
 from __future__ import annotations
 
 import json
-import shutil
-import subprocess
-import sys
+from collections.abc import Callable
 from pathlib import Path
+from subprocess import CompletedProcess
 
 import pytest
 
 from motion.formats.bvh import read_bvh
 from motion.formats.kinect_jsonl import read_kinect_jsonl
 
-
-def mocap(*args: str | Path) -> subprocess.CompletedProcess[str]:
-    exe = shutil.which("mocap", path=str(Path(sys.executable).parent))
-    command = [exe] if exe else [sys.executable, "-m", "mocap_cli"]
-    return subprocess.run(
-        [*command, *map(str, args)], capture_output=True, text=True, timeout=120, check=False
-    )
+Mocap = Callable[..., CompletedProcess[str]]
 
 
 @pytest.fixture(scope="module")
-def library(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def library(mocap: Mocap, tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("library")
     result = mocap("sample-data", out, "--clips-per-class", "2", "--seed", "3")
     assert result.returncode == 0, result.stderr
@@ -37,7 +30,7 @@ def test_sample_data_writes_clips_and_labels(library: Path) -> None:
     assert all((library / row.split(",")[0]).is_file() for row in rows[1:])
 
 
-def test_info_reports_format_units_axis_and_a_full_mapping(library: Path) -> None:
+def test_info_reports_format_units_axis_and_a_full_mapping(mocap: Mocap, library: Path) -> None:
     result = mocap("info", library / "walk_00.bvh", "--json")
     assert result.returncode == 0, result.stderr
     info = json.loads(result.stdout)
@@ -48,13 +41,13 @@ def test_info_reports_format_units_axis_and_a_full_mapping(library: Path) -> Non
     assert info["frames"] > 0 and info["fps"] in (30.0, 60.0)
 
 
-def test_info_on_a_folder_summarises_every_clip(library: Path) -> None:
+def test_info_on_a_folder_summarises_every_clip(mocap: Mocap, library: Path) -> None:
     result = mocap("info", library)
     assert result.returncode == 0, result.stderr
     assert "16 of 16 files read and mapped" in result.stdout
 
 
-def test_convert_to_kinect_and_back_to_bvh(library: Path, tmp_path: Path) -> None:
+def test_convert_to_kinect_and_back_to_bvh(mocap: Mocap, library: Path, tmp_path: Path) -> None:
     jsonl = tmp_path / "walk.jsonl"
     assert mocap("convert", library / "walk_00.bvh", jsonl, "--to", "kinect-jsonl").returncode == 0
     recording = read_kinect_jsonl(jsonl)
@@ -68,14 +61,14 @@ def test_convert_to_kinect_and_back_to_bvh(library: Path, tmp_path: Path) -> Non
     assert clip.n_frames == source.n_frames
 
 
-def test_plot_writes_a_png(library: Path, tmp_path: Path) -> None:
+def test_plot_writes_a_png(mocap: Mocap, library: Path, tmp_path: Path) -> None:
     out = tmp_path / "walk.png"
     result = mocap("plot", library / "walk_00.bvh", "--out", out)
     assert result.returncode == 0, result.stderr
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_a_malformed_file_gets_its_name_and_line_and_status_2(tmp_path: Path) -> None:
+def test_a_malformed_file_gets_its_name_and_line_and_status_2(mocap: Mocap, tmp_path: Path) -> None:
     bad = tmp_path / "bad.bvh"
     bad.write_text(
         "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 zero 0\n}\nMOTION\nFrames: 1\nFrame Time: 0.1\n0\n"
@@ -89,7 +82,7 @@ def test_a_malformed_file_gets_its_name_and_line_and_status_2(tmp_path: Path) ->
     assert "Traceback" not in result.stderr
 
 
-def test_index_build_search_info_and_remove(library: Path, tmp_path: Path) -> None:
+def test_index_build_search_info_and_remove(mocap: Mocap, library: Path, tmp_path: Path) -> None:
     index = tmp_path / "index"
     result = mocap("index", "build", library, "--index", index, "--labels", library / "labels.csv")
     assert result.returncode == 0, result.stderr
@@ -114,7 +107,7 @@ def test_index_build_search_info_and_remove(library: Path, tmp_path: Path) -> No
     assert json.loads(mocap("index", "info", "--index", index).stdout)["clips"] == 15
 
 
-def test_search_errors_are_typed(library: Path, tmp_path: Path) -> None:
+def test_search_errors_are_typed(mocap: Mocap, library: Path, tmp_path: Path) -> None:
     result = mocap("search", library / "wave_01.bvh", "--index", tmp_path / "missing")
     assert result.returncode == 2 and "error (" in result.stderr
     bad = tmp_path / "bad.bvh"
@@ -126,7 +119,9 @@ def test_search_errors_are_typed(library: Path, tmp_path: Path) -> None:
     assert "Traceback" not in result.stderr
 
 
-def test_eval_retrieval_prints_json_and_writes_plots(library: Path, tmp_path: Path) -> None:
+def test_eval_retrieval_prints_json_and_writes_plots(
+    mocap: Mocap, library: Path, tmp_path: Path
+) -> None:
     out = tmp_path / "eval"
     result = mocap("eval", "retrieval", library, "--out", out, "--json")
     assert result.returncode == 0, result.stderr
@@ -146,7 +141,7 @@ def test_eval_retrieval_prints_json_and_writes_plots(library: Path, tmp_path: Pa
         assert (out / name).stat().st_size > 0
 
 
-def test_bench_encode_prints_the_ratio(tmp_path: Path) -> None:
+def test_bench_encode_prints_the_ratio(mocap: Mocap, tmp_path: Path) -> None:
     result = mocap(
         "bench", "encode", "--frames", "2000", "--q", "128", "--m", "5", "--repeats", "1"
     )

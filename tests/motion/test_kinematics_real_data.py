@@ -14,7 +14,7 @@ import pytest
 
 from motion.formats.bvh import read_bvh
 from motion.kinematics import END_SITE_SUFFIX, forward_kinematics
-from tests.motion.test_kinematics import reference_fk
+from tests.support.kinematics import reference_fk
 
 pytestmark = pytest.mark.data
 

@@ -15,7 +15,7 @@ from websockets.exceptions import ConnectionClosed
 from service.api_keys import KeyVerifier, create_key, list_keys, revoke_key
 from service.app import prepare_database
 from service.errors import BadRequestError, UnauthorisedError
-from tests.service.conftest import LiveServer, serving
+from tests.support.servers import LiveServer, serving
 
 
 def test_health_needs_no_key_but_everything_else_does(live: LiveServer) -> None:

@@ -9,7 +9,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from tests.service.conftest import LiveServer, serving
+from tests.support.servers import LiveServer, serving
 
 LIMIT = 256 * 1024
 
@@ -120,7 +120,11 @@ def test_malformed_files_name_the_file_and_line(small: LiveServer) -> None:
         response = client.post("/v1/search", files={"file": ("bad.bvh", b"HIERARCHY\nROOT\n")})
     assert response.status_code == 422
     body = response.json()
-    assert body["error"] == "MotionFormatError" and body["detail"].startswith("bad.bvh:")
+    assert (
+        body["error"] == "MotionFormat"
+        and body["legacy_error"] == "MotionFormatError"
+        and body["detail"].startswith("bad.bvh:")
+    )
 
 
 @pytest.mark.parametrize(
@@ -143,7 +147,7 @@ def test_bad_json_frames_are_422(small: LiveServer, body: bytes) -> None:
             "/v1/search", content=body, headers={"content-type": "application/json"}
         )
     assert response.status_code == 422, response.text
-    assert response.json()["error"] in {"MotionFormatError", "ValidationError"}
+    assert response.json()["error"] in {"MotionFormat", "InvalidRequest"}
 
 
 def test_too_many_json_frames_is_refused(small: LiveServer) -> None:
@@ -163,7 +167,7 @@ def test_all_zero_and_too_short_queries_are_422(small: LiveServer) -> None:
     with small.client("search") as client:
         a = client.post("/v1/search", json={"frames": zero})
         b = client.post("/v1/search", json={"frames": short})
-    assert a.status_code == 422 and a.json()["error"] in {"NormalisationError", "QueryTooShort"}
+    assert a.status_code == 422 and a.json()["error"] in {"Normalisation", "QueryTooShort"}
     assert b.status_code == 200  # DTW ranks a query of any length
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.service.conftest import serving
+from tests.support.servers import serving
 
 CHECKS = (
     "not_a_server_error,status_code_conformance,content_type_conformance,"

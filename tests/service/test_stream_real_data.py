@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 
 from indexer.library_index import build_index, read_labels
-from tests.conftest import PROJECT_ROOT
-from tests.service.conftest import LiveServer, make_settings, start_server, stop_server
+from tests.support.paths import PROJECT_ROOT
+from tests.support.servers import LiveServer, make_settings, start_server, stop_server
 
 ACTIONS = ("a14", "a15", "a16", "a18")  # forward kick, side kick, jogging, tennis serve
 

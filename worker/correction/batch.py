@@ -1,4 +1,4 @@
-"""Whole-recording correction for the CLI and the (future) ``correction`` job kind.
+"""Whole-recording correction for the CLI and the ``correction`` job kind (worker.jobs.tasks).
 
 :func:`correct_recording` reads any recording the service reads (Kinect JSON lines, MSR
 Action3D, TRC, BVH), corrects it frame by frame with a fresh :class:`PostureCorrector` (so the

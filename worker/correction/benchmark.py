@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from mocap_common.threads import one_blas_thread
 from worker.correction.frames import missing_mask
 from worker.correction.model import CorrectionModel
 from worker.correction.simulator import Camera, simulate
@@ -72,17 +73,15 @@ def bench_correction(model_path: Path, *, frames: int = 3000, repeats: int = 5) 
     """Frames/s and p50/p99 per-frame latency of ``correct_frame`` (medians over ``repeats``).
 
     One stream in one Python thread, with BLAS/OpenMP pools limited to one thread
-    (``threadpoolctl.threadpool_limits(1)``), so the figures are for one core. Baselines measured
+    (``mocap_common.threads.one_blas_thread``), so the figures are for one core. Baselines measured
     in the same process: the raw pass-through (no model) and the GP prediction alone.
     """
-    from threadpoolctl import threadpool_limits
-
     from worker.correction.frames import features, retarget, sensor_direction, to_body
 
     model = CorrectionModel.load(model_path)
     pos, trk, stamps = sample_stream(frames)
     load_before = os.getloadavg()
-    with threadpool_limits(limits=1):
+    with one_blas_thread():
         corrector = model.corrector()
         for t in range(min(50, frames)):  # warm-up (numba kernels, caches)
             corrector.correct_frame(pos[t], trk[t], stamps[t])

@@ -8,10 +8,6 @@ from motion.errors import MotionError, MotionFormatError
 class CorrectionModelError(MotionError):
     """A model file that is missing, of another kind or version, or damaged."""
 
-    kind = "CorrectionModelError"
-
 
 class PairsError(MotionFormatError):
     """A folder of paired recordings that is incomplete or inconsistent (file and line given)."""
-
-    kind = "PairsError"

@@ -51,7 +51,7 @@ def evaluate_pairs(
     progress: bool = False,
 ) -> dict[str, Any]:
     """Errors of raw, corrected and the ablation on ``pairs`` (see the module docstring)."""
-    from indexer.progress import progress_bar
+    from mocap_common.progress import progress_bar
 
     truth = np.concatenate([p.truth for p in pairs])
     raw = np.concatenate([np.nan_to_num(p.kinect) for p in pairs])
@@ -209,7 +209,7 @@ def evaluate_real(
     progress: bool = False,
 ) -> dict[str, Any]:
     """Bone-length std, jitter and distance to reliable input joints, before and after."""
-    from indexer.progress import progress_bar
+    from mocap_common.progress import progress_bar
 
     corrector = model.corrector()
     std_before, std_after, jit_before, jit_after, dist = [], [], [], [], []

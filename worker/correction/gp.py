@@ -29,10 +29,11 @@ from typing import Any
 import numpy as np
 from numba import njit
 from scipy.linalg import cho_solve, cholesky, solve_triangular
-from threadpoolctl import threadpool_limits
 
-from indexer.model_io import load_bundle, save_bundle
-from indexer.progress import progress_bar
+from mocap_common.estimator import Estimator
+from mocap_common.model_io import load_bundle, save_bundle
+from mocap_common.progress import progress_bar
+from mocap_common.threads import one_blas_thread
 from motion import skeleton
 from motion.clip import FloatArray
 from worker.correction.frames import N_FEATURES
@@ -51,7 +52,7 @@ _LEARNED = (
 )
 
 
-class SparseGPPrior:
+class SparseGPPrior(Estimator):
     """Per-joint FITC sparse GP regression of residual offsets.
 
     Parameters
@@ -62,7 +63,7 @@ class SparseGPPrior:
         Training pairs per joint used to fit the kernel hyperparameters.
     random_state : int
     progress : bool
-        Show a progress bar while fitting.
+        Show a progress bar while fitting (not a model parameter: left out of ``get_params``).
     ard : bool
         One length scale per input (default) or one per joint.
 
@@ -80,6 +81,8 @@ class SparseGPPrior:
         Output standardisation.
     n_train_ : ndarray of shape (20,)
     """
+
+    _run_options = ("progress",)
 
     def __init__(
         self,
@@ -127,7 +130,7 @@ class SparseGPPrior:
         self.y_scale_ = np.ones((n_j, 3))
         self.n_train_ = np.zeros(n_j, dtype=np.int64)
         # Small dense problems: BLAS threads only oversubscribe the cores (measured: 10x slower).
-        with threadpool_limits(limits=1):
+        with one_blas_thread():
             for j in progress_bar(range(n_j), "fitting GP per joint", enabled=self.progress):
                 self._fit_joint(j, X[keep[:, j], j], Y[keep[:, j], j], rng)
         return self
@@ -214,14 +217,6 @@ class SparseGPPrior:
 
     def to_arrays(self) -> dict[str, np.ndarray]:
         return {name: np.asarray(getattr(self, name)) for name in (*_LEARNED, "n_train_")}
-
-    def get_params(self) -> dict[str, Any]:
-        return {
-            "n_inducing": self.n_inducing,
-            "n_hyper": self.n_hyper,
-            "random_state": self.random_state,
-            "ard": self.ard,
-        }
 
     @classmethod
     def from_arrays(cls, params: dict[str, Any], arrays: dict[str, np.ndarray]) -> SparseGPPrior:

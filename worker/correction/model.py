@@ -6,7 +6,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from indexer.model_io import load_bundle, save_bundle
+from mocap_common.model_io import load_bundle, save_bundle
 from worker.correction.corrector import CorrectorSettings, EnergyWeights, PostureCorrector
 from worker.correction.errors import CorrectionModelError
 from worker.correction.gp import SparseGPPrior

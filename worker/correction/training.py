@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from indexer.progress import progress_bar
+from mocap_common.progress import progress_bar
 from motion.clip import FloatArray
 from motion.errors import MotionError
 from worker.correction.corrector import CorrectorSettings, EnergyWeights, fill_missing

@@ -23,7 +23,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from datetime import datetime
 from pathlib import Path
 from typing import Any
@@ -32,11 +32,12 @@ from sqlalchemy import func, select
 from sqlalchemy.engine import Engine
 from sqlalchemy.orm import Session
 
-from worker.database import make_engine, read_only
+from mocap_db import make_engine, read_only
+from mocap_db.migrations import upgrade_database
+from mocap_db.postgres import temporary_pg_database
 from worker.jobs.enqueue import Enqueuer
 from worker.jobs.models import TERMINAL, JobRecord, JobStatus
 from worker.jobs.store import get_job, submit_job
-from worker.migrations import upgrade_database
 
 DEFAULT_PG_ADMIN_URL = "postgresql+psycopg://postgres@127.0.0.1:5432/postgres"
 DEFAULT_BROKER_URL = "redis://127.0.0.1:6379/0"
@@ -182,26 +183,6 @@ def stop_process(proc: subprocess.Popen[Any], timeout: float = 15.0) -> None:
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait(5)
-
-
-def temporary_pg_database(admin_url: str, prefix: str) -> tuple[str, Callable[[], None]]:
-    """Create a database named ``<prefix><random>``; returns its URL and a function dropping it."""
-    import psycopg
-
-    from worker.database import normalise_url
-
-    admin = normalise_url(admin_url)
-    name = f"{prefix}{secrets.token_hex(4)}"
-    dsn = admin.set(drivername="postgresql").render_as_string(hide_password=False)
-    with psycopg.connect(dsn, autocommit=True) as conn:
-        conn.execute(f'CREATE DATABASE "{name}"')
-
-    def drop() -> None:
-        with psycopg.connect(dsn, autocommit=True) as conn:
-            conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
-
-    url = admin.set(database=name).render_as_string(hide_password=False)
-    return url, drop
 
 
 def delete_redis_namespace(broker_url: str, namespace: str) -> int:

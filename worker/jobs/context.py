@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 from sqlalchemy.engine import Engine
 
@@ -13,8 +13,12 @@ from worker.jobs.errors import JobCancelledError, LeaseLostError, TaskTimeLimitE
 from worker.jobs.store import LeaseState, report_progress
 from worker.jobs.views import Claim
 
-if TYPE_CHECKING:
-    from worker.jobs.runner import Supervisor
+
+class LeaseWatch(Protocol):
+    """What the context reads of the runner's supervisor thread: the lease's last known state."""
+
+    @property
+    def state(self) -> LeaseState: ...
 
 
 @dataclass
@@ -44,7 +48,7 @@ class TaskContext:
     _engine: Engine
     _claim: Claim
     _lease_s: float
-    _supervisor: Supervisor | None = None
+    _supervisor: LeaseWatch | None = None
     _started: float = field(default_factory=time.monotonic)
 
     @property

@@ -25,7 +25,8 @@ import dramatiq
 from dramatiq.brokers.redis import RedisBroker
 from sqlalchemy.engine import Engine
 
-from worker.database import make_engine, utcnow
+from mocap_common.settings import DEFAULT_BROKER_NAMESPACE, DEFAULT_JOBS_QUEUE
+from mocap_db import make_engine, utcnow
 from worker.jobs.enqueue import Enqueuer
 from worker.jobs.local import WorkerSettings
 from worker.jobs.models import JobStatus
@@ -40,13 +41,11 @@ from worker.jobs.store import (
 
 log = logging.getLogger("worker.jobs")
 
-DEFAULT_NAMESPACE = "mocap"
-DEFAULT_QUEUE = "mocap-jobs"
 ACTOR_NAME = "mocap_run_job"
 _MAX_DELAY_MS = 7 * 24 * 3600 * 1000 - 1
 
 
-def make_broker(broker_url: str, *, namespace: str = DEFAULT_NAMESPACE) -> dramatiq.Broker:
+def make_broker(broker_url: str, *, namespace: str = DEFAULT_BROKER_NAMESPACE) -> dramatiq.Broker:
     """A Dramatiq broker without middleware for ``redis://`` (or ``rediss://``, ``unix://``)."""
     if broker_url.startswith(("redis://", "rediss://", "unix://")):
         return RedisBroker(url=broker_url, namespace=namespace, middleware=[])  # type: ignore[no-untyped-call]
@@ -77,8 +76,8 @@ class DramatiqEnqueuer:
         self,
         broker_url: str | None = None,
         *,
-        namespace: str = DEFAULT_NAMESPACE,
-        queue_name: str = DEFAULT_QUEUE,
+        namespace: str = DEFAULT_BROKER_NAMESPACE,
+        queue_name: str = DEFAULT_JOBS_QUEUE,
         actor: dramatiq.Actor[Any, Any] | None = None,
     ) -> None:
         if actor is None:
@@ -99,8 +98,8 @@ def run_dramatiq_worker(
     settings: WorkerSettings,
     *,
     broker_url: str,
-    namespace: str = DEFAULT_NAMESPACE,
-    queue_name: str = DEFAULT_QUEUE,
+    namespace: str = DEFAULT_BROKER_NAMESPACE,
+    queue_name: str = DEFAULT_JOBS_QUEUE,
     threads: int = 2,
     requeue_after_s: float = 60.0,
     stop: threading.Event | None = None,

@@ -1,6 +1,6 @@
-"""The jobs machinery's errors: plain Python, one ``kind`` string per class, no HTTP.
+"""The jobs machinery's errors: plain Python, no HTTP; a ``kind`` is the class name less ``Error``.
 
-The first group is what a caller of the store can get back (the server maps each ``kind`` to a
+The first group is what a caller of the store can get back (the server maps each class to a
 status). The second group travels inside a worker only: a running task is stopped with them.
 """
 
@@ -9,17 +9,15 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+from mocap_common.errors import DomainError
 
-class JobError(Exception):
+
+class JobError(DomainError):
     """Base class of every error the jobs machinery raises on purpose."""
-
-    kind = "JobError"
 
 
 class JobNotFoundError(JobError):
     """No job with this id (or not one the caller's key owns)."""
-
-    kind = "JobNotFound"
 
     def __init__(self, job_id: str) -> None:
         self.job_id = job_id
@@ -28,8 +26,6 @@ class JobNotFoundError(JobError):
 
 class UnknownJobKindError(JobError):
     """A job kind no task is registered for."""
-
-    kind = "UnknownJobKind"
 
     def __init__(self, job_kind: str, known: Sequence[str]) -> None:
         self.job_kind = job_kind
@@ -43,8 +39,6 @@ class InvalidJobParametersError(JobError):
     ``errors`` are pydantic's error dicts (``loc``, ``msg``, ``type``); ``index`` is the position
     of the offending specification in a batch, ``None`` for a single submission.
     """
-
-    kind = "InvalidJobParameters"
 
     def __init__(
         self,
@@ -65,8 +59,6 @@ class InvalidJobParametersError(JobError):
 class IdempotencyConflictError(JobError):
     """An idempotency key already used, by the same owner, for another kind or other parameters."""
 
-    kind = "IdempotencyConflict"
-
     def __init__(self, idempotency_key: str, existing_job_id: str) -> None:
         self.idempotency_key = idempotency_key
         self.existing_job_id = existing_job_id
@@ -79,8 +71,6 @@ class IdempotencyConflictError(JobError):
 class JobNotFinishedError(JobError):
     """A result asked for while the job is still queued or running."""
 
-    kind = "JobNotFinished"
-
     def __init__(self, job_id: str, status: str) -> None:
         self.job_id = job_id
         self.status = status
@@ -89,8 +79,6 @@ class JobNotFinishedError(JobError):
 
 class JobResultUnavailableError(JobError):
     """A result asked for of a job that ended without one (failed, dead or cancelled)."""
-
-    kind = "JobResultUnavailable"
 
     def __init__(self, job_id: str, status: str) -> None:
         self.job_id = job_id
@@ -101,8 +89,6 @@ class JobResultUnavailableError(JobError):
 class JobNotCancellableError(JobError):
     """Cancelling a job that has already finished (succeeded, failed or dead)."""
 
-    kind = "JobNotCancellable"
-
     def __init__(self, job_id: str, status: str) -> None:
         self.job_id = job_id
         self.status = status
@@ -112,8 +98,6 @@ class JobNotCancellableError(JobError):
 class BatchTooLargeError(JobError):
     """A batch with more specifications than allowed (or none)."""
 
-    kind = "BatchTooLarge"
-
     def __init__(self, size: int, limit: int) -> None:
         self.size = size
         self.limit = limit
@@ -122,8 +106,6 @@ class BatchTooLargeError(JobError):
 
 class InvalidCursorError(JobError):
     """A paging cursor that this store did not hand out."""
-
-    kind = "InvalidCursor"
 
     def __init__(self, cursor: str) -> None:
         self.cursor = cursor
@@ -136,22 +118,14 @@ class InvalidCursorError(JobError):
 class LeaseLostError(JobError):
     """The worker no longer owns the job (its lease expired and it was handed out again)."""
 
-    kind = "LeaseLost"
-
 
 class JobCancelledError(JobError):
     """The job was cancelled while it ran: raised inside the task to stop it."""
-
-    kind = "JobCancelled"
 
 
 class TaskTimeLimitError(JobError):
     """The task ran longer than its kind's time limit (a retryable failure)."""
 
-    kind = "TaskTimeLimit"
-
 
 class PermanentTaskError(JobError):
     """Raised by a task for a failure that retrying cannot fix: the job fails at once."""
-
-    kind = "PermanentTaskError"

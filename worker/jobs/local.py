@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from multiprocessing.process import BaseProcess
 from pathlib import Path
 
-from worker.database import make_engine
+from mocap_db import make_engine
 from worker.jobs.registry import default_registry
 from worker.jobs.runner import JobRunner, make_worker_id, run_claimed
 from worker.jobs.store import claim_next, sweep_expired_leases
@@ -198,7 +198,7 @@ def start_local_worker(
 ) -> LocalWorkerHandle:
     """Start ``processes`` worker processes (``spawn``) on the database at ``database_url``.
 
-    The schema must be at head already (:func:`worker.migrations.upgrade_database`).
+    The schema must be at head already (:func:`mocap_db.migrations.upgrade_database`).
     """
     if processes < 1:
         raise ValueError("processes must be at least 1")

@@ -9,7 +9,7 @@ from typing import Any
 from sqlalchemy import JSON, CheckConstraint, Float, Index, Integer, String, Text, text
 from sqlalchemy.orm import Mapped, mapped_column
 
-from worker.database import Base, UTCDateTime
+from mocap_db import Base, UTCDateTime
 
 
 class JobStatus(StrEnum):

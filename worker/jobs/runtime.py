@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from mocap_common.settings import DEFAULT_BROKER_NAMESPACE, DEFAULT_JOBS_QUEUE
 from worker.jobs.enqueue import Enqueuer, PollingEnqueuer
 from worker.jobs.local import LocalWorkerHandle, start_local_worker
 
@@ -42,8 +43,8 @@ def start_jobs_runtime(
     local_worker: bool = True,
     processes: int = 1,
     lease_s: float = 30.0,
-    namespace: str = "mocap",
-    queue_name: str = "mocap-jobs",
+    namespace: str = DEFAULT_BROKER_NAMESPACE,
+    queue_name: str = DEFAULT_JOBS_QUEUE,
 ) -> JobsRuntime:
     """Start what the configuration asks for (the schema must already be at head)."""
     if broker_url:

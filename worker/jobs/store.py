@@ -29,7 +29,7 @@ from sqlalchemy.engine import Engine
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
-from worker.database import read_only, utcnow
+from mocap_db import read_only, utcnow
 from worker.jobs import results
 from worker.jobs.enqueue import Enqueuer
 from worker.jobs.errors import (

@@ -21,8 +21,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
+from mocap_common.threads import one_blas_thread
 from motion.formats.bvh import read_bvh
 from worker.synthesis.model import MotionSynthesisModel
 from worker.synthesis.slfm import SLFM, FloatArray, exact_objective, vfe_objective
@@ -133,7 +133,7 @@ def bench(
     read = [read_bvh(p) for p in clips]
     names = [str(p) for p in clips]
     load_before = os.getloadavg()
-    with threadpool_limits(limits=1):
+    with one_blas_thread():
         train_times = []
         model = MotionSynthesisModel()
         for _ in range(train_repeats):

@@ -16,8 +16,6 @@ class SynthesisError(MotionError):
     file : str or Path, optional
     """
 
-    kind = "SynthesisError"
-
     def __init__(self, reason: str, *, file: str | Path | None = None) -> None:
         self.reason = reason
         self.file = str(file) if file is not None else None
@@ -30,28 +28,18 @@ class SynthesisError(MotionError):
 class TooFewClipsError(SynthesisError):
     """Fewer than two training clips."""
 
-    kind = "TooFewClips"
-
 
 class ClipTooShortError(SynthesisError):
     """A training clip with too few frames for the second-order model."""
-
-    kind = "ClipTooShort"
 
 
 class SkeletonMismatchError(SynthesisError):
     """Training clips on different skeletons (names, hierarchy or bone lengths differ)."""
 
-    kind = "SkeletonMismatch"
-
 
 class UnsupportedSkeletonError(SynthesisError):
     """A skeleton the synthesis cannot drive (no position channels on the pelvis, ...)."""
 
-    kind = "UnsupportedSkeleton"
-
 
 class ModelFileError(SynthesisError):
     """A model file that is missing, corrupt, or of another format or version."""
-
-    kind = "ModelFileError"

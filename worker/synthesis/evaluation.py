@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from indexer.dtw import dtw_distances, dtw_matrix, motion_sequence
+from mocap_common.threads import one_blas_thread
 from motion.clip import BvhClip, FloatArray
 from motion.errors import MotionError
 from motion.formats.bvh import read_bvh, write_bvh
@@ -151,9 +152,7 @@ def run_synthesis_eval(
         ``jerk_ratio``, ``jerk_ratio_perlin``, ``foot_slide_cm_per_s``, ``class_kept``,
         ``min_dtw_to_training``, ``train_s``, ``s_per_synth_second``) and the checks.
     """
-    from threadpoolctl import threadpool_limits
-
-    with threadpool_limits(limits=1):
+    with one_blas_thread():
         return _run_synthesis_eval(clips, **kwargs)
 
 

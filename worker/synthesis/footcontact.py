@@ -14,8 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from motion.clip import FloatArray
-from worker.synthesis.model import Motion
-from worker.synthesis.representation import Structure
+from worker.synthesis.representation import Motion, Structure
 
 
 def world_transforms(motion: Motion, s: Structure) -> tuple[FloatArray, FloatArray]:

@@ -37,31 +37,32 @@ pace decays towards a walk (see docs/synthesis.md).
 from __future__ import annotations
 
 import time
-import zipfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numba
 import numpy as np
 from scipy.spatial.transform import Rotation
-from threadpoolctl import threadpool_limits
 
-from indexer.model_io import load_bundle, save_bundle
+from mocap_common.estimator import Estimator
+from mocap_common.model_io import load_bundle, save_bundle
+from mocap_common.threads import one_blas_thread
 from motion.clip import BvhClip, FloatArray
 from worker.synthesis.errors import ModelFileError
+from worker.synthesis.footcontact import clean_foot_contacts
 from worker.synthesis.representation import (
     FrameData,
     IntArray,
+    Motion,
     Structure,
-    _ry,
     build_structure,
     compact_clip,
     expmap_matrix,
     fk_frame,
     represent,
     to_clip,
+    yaw_matrix,
 )
 from worker.synthesis.slfm import SLFM
 
@@ -283,21 +284,7 @@ def _sample_loop(
             frames[t, 3 * jm + 3 * k + 2] = s * v[0] + c * v[2]
 
 
-@dataclass
-class Motion:
-    """A synthesised motion before export: local rotations and the pelvis's world transform."""
-
-    local: FloatArray
-    root_rot: FloatArray
-    root_pos: FloatArray
-    frames: FloatArray
-
-    @property
-    def n_frames(self) -> int:
-        return int(self.local.shape[0])
-
-
-class MotionSynthesisModel:
+class MotionSynthesisModel(Estimator):
     """Variation synthesis from a few example clips (thesis Ch. 4), scikit-learn style.
 
     Parameters
@@ -448,7 +435,7 @@ class MotionSynthesisModel:
         # The matrices are small (≤ a few hundred rows): one BLAS thread is fastest, and several
         # on a shared 2-core machine oversubscribe it (measured: walk_normal training 859 s with
         # OpenBLAS's 2 threads at load 7, against ~40 s with one).
-        with threadpool_limits(limits=1):
+        with one_blas_thread():
             return self._fit(clips, names, progress)
 
     def training_frames(
@@ -579,13 +566,13 @@ class MotionSynthesisModel:
         yaw, pos = motion["yaw"], motion["root_pos"]
         if t > 0:
             dx, dz, dyaw = frames[t, rp0 + 4 : rp0 + 7]
-            step = _ry(np.array(yaw[t - 1])) @ np.array([dx, 0.0, dz])
+            step = yaw_matrix(np.array(yaw[t - 1])) @ np.array([dx, 0.0, dz])
             pos[t] = pos[t - 1] + step
             yaw[t] = yaw[t - 1] + dyaw
         frames[t, rp0 + 7] = yaw[t] - yaw[0]
         pos[t, 1] = frames[t, rp0]
         tilt = Rotation.from_rotvec(frames[t, rp0 + 1 : rp0 + 4]).as_matrix()
-        motion["root_rot"][t] = _ry(np.array(yaw[t])) @ s.tilt_mean @ tilt
+        motion["root_rot"][t] = yaw_matrix(np.array(yaw[t])) @ s.tilt_mean @ tilt
         rel = Rotation.from_rotvec(frames[t, : 3 * jm].reshape(jm, 3)).as_matrix()
         motion["local"][t, s.modelled] = np.einsum("jab,jbc->jac", s.mean_rot[s.modelled], rel)
         prev = motion["world_p"][s.modelled].copy()
@@ -601,7 +588,7 @@ class MotionSynthesisModel:
         )
         if t > 0:
             v = motion["world_p"][s.modelled] - prev
-            frames[t, 3 * jm : 6 * jm] = (v @ _ry(np.array(yaw[t]))).ravel()
+            frames[t, 3 * jm : 6 * jm] = (v @ yaw_matrix(np.array(yaw[t]))).ravel()
 
     def sample_motion(self, n_frames: int, rng: np.random.Generator) -> Motion:
         """One variant of ``n_frames`` frames (at least 4) in the model's representation."""
@@ -726,13 +713,13 @@ class MotionSynthesisModel:
         yaw = np.concatenate([[0.0], np.cumsum(frames[1:, rp0 + 6])])
         step = np.einsum(
             "fab,fb->fa",
-            _ry(yaw[:-1]),
+            yaw_matrix(yaw[:-1]),
             np.stack([frames[1:, rp0 + 4], np.zeros(n - 1), frames[1:, rp0 + 5]], axis=1),
         )
         pos = np.concatenate([np.zeros((1, 3)), np.cumsum(step, axis=0)])
         pos[:, 1] = frames[:, rp0]
         tilt = Rotation.from_rotvec(frames[:, rp0 + 1 : rp0 + 4]).as_matrix()
-        root_rot = _ry(yaw) @ s.tilt_mean @ tilt
+        root_rot = yaw_matrix(yaw) @ s.tilt_mean @ tilt
         local = np.tile(s.mean_rot, (n, 1, 1, 1))
         rel = Rotation.from_rotvec(frames[:, : 3 * jm].reshape(-1, 3)).as_matrix()
         local[:, s.modelled] = np.einsum(
@@ -849,8 +836,6 @@ class MotionSynthesisModel:
             frames[1:, 6 * jm + 6] = np.diff(yaw)
         motion = self.motion_from_frames(frames)
         if foot_cleanup:
-            from worker.synthesis.footcontact import clean_foot_contacts
-
             motion = clean_foot_contacts(motion, self.structure_)
         clip = to_clip(self.structure_, motion.local, motion.root_rot, motion.root_pos)
         clip = compact_clip(clip, self.structure_) if compact else clip
@@ -931,30 +916,6 @@ class MotionSynthesisModel:
             IndexError,
             OSError,
             EOFError,
-            zipfile.BadZipFile,  # a truncated .npz; indexer.model_io does not catch it
-        ) as exc:
+        ) as exc:  # load_bundle turns a truncated or foreign .npz into a ValueError
             raise ModelFileError(f"not a usable synthesis model ({exc})", file=path) from exc
         return model
-
-    def get_params(self) -> dict[str, Any]:
-        """Constructor parameters (scikit-learn convention)."""
-        return {
-            "n_latent": self.n_latent,
-            "exact_max": self.exact_max,
-            "n_inducing": self.n_inducing,
-            "max_opt_rows": self.max_opt_rows,
-            "max_iter": self.max_iter,
-            "min_inv_lengthscale": self.min_inv_lengthscale,
-            "couple_root": self.couple_root,
-            "noise_scale": self.noise_scale,
-            "smooth_frames": self.smooth_frames,
-            "function_scale": self.function_scale,
-            "heading_envelope": self.heading_envelope,
-            "align_window_s": self.align_window_s,
-            "inducing": self.inducing,
-            "n_restarts": self.n_restarts,
-            "phase_weight": self.phase_weight,
-            "accept_margin": self.accept_margin,
-            "accept_retries": self.accept_retries,
-            "random_state": self.random_state,
-        }

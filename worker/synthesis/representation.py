@@ -52,8 +52,20 @@ STATIC_DEG = 1e-3
 PARTITION_NAMES = ("torso_head", "left_arm", "right_arm", "left_leg", "right_leg")
 
 
-def _ry(yaw: FloatArray) -> FloatArray:
-    """Rotations about +Y by ``yaw`` radians, shape (..., 3, 3)."""
+def yaw_matrix(yaw: FloatArray) -> FloatArray:
+    """Rotation matrices about +Y (the up axis) by ``yaw`` radians.
+
+    Parameters
+    ----------
+    yaw : ndarray of shape (...)
+        Angles; a 0-d array gives one matrix.
+
+    Returns
+    -------
+    ndarray of shape (..., 3, 3)
+        ``[[cos, 0, sin], [0, 1, 0], [−sin, 0, cos]]`` per angle: ``R @ v`` turns a heading-frame
+        vector ``v`` into the world frame, ``v @ R`` the other way.
+    """
     c, s = np.cos(yaw), np.sin(yaw)
     out = np.zeros((*np.shape(yaw), 3, 3))
     out[..., 0, 0], out[..., 0, 2] = c, s
@@ -258,6 +270,20 @@ class FrameData:
         )
 
 
+@dataclass
+class Motion:
+    """A synthesised motion before export: local rotations and the pelvis's world transform."""
+
+    local: FloatArray
+    root_rot: FloatArray
+    root_pos: FloatArray
+    frames: FloatArray
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.local.shape[0])
+
+
 def check_training_clips(clips: list[BvhClip], names: list[str]) -> None:
     """Refuse fewer than two clips, short clips and clips on different skeletons."""
     if len(clips) < 2:
@@ -432,7 +458,7 @@ def build_structure(clips: list[BvhClip], names: list[str]) -> Structure:
     tilts = [pelvis_world(clip, structure)[0] for clip in clips]
     heads = [_heading(t, structure) for t in tilts]
     untwisted = np.concatenate(
-        [np.einsum("fba,fbc->fac", _ry(y), r) for y, r in zip(heads, tilts, strict=True)]
+        [np.einsum("fba,fbc->fac", yaw_matrix(y), r) for y, r in zip(heads, tilts, strict=True)]
     )
     structure.tilt_mean = Rotation.from_matrix(untwisted).mean().as_matrix()
     return structure
@@ -458,16 +484,16 @@ def represent(clip: BvhClip, s: Structure) -> FrameData:
     scf = Rotation.from_matrix(rel.reshape(-1, 3, 3)).as_rotvec().reshape(clip.n_frames, -1, 3)
     rot, pos = pelvis_world(clip, s)
     yaw = np.unwrap(_heading(rot, s))
-    tilt = np.einsum("ba,fbc->fac", s.tilt_mean, np.einsum("fba,fbc->fac", _ry(yaw), rot))
+    tilt = np.einsum("ba,fbc->fac", s.tilt_mean, np.einsum("fba,fbc->fac", yaw_matrix(yaw), rot))
     root_pose = np.concatenate([pos[:, 1:2], Rotation.from_matrix(tilt).as_rotvec()], axis=1)
     step = np.diff(pos, axis=0)
-    local_step = np.einsum("fba,fb->fa", _ry(yaw[:-1]), step)
+    local_step = np.einsum("fba,fb->fa", yaw_matrix(yaw[:-1]), step)
     motion = np.stack([local_step[:, 0], local_step[:, 2], np.diff(yaw)], axis=1)
     root_motion = np.concatenate([motion[:1], motion], axis=0)
     _, world_p = global_transforms(clip)
     joints_p = world_p[:, s.modelled] @ s.up.T * s.cm_per_unit
     dp = np.diff(joints_p, axis=0)
-    vel = np.einsum("fba,fjb->fja", _ry(yaw[1:]), dp)
+    vel = np.einsum("fba,fjb->fja", yaw_matrix(yaw[1:]), dp)
     vel = np.concatenate([vel[:1], vel], axis=0)
     return FrameData(
         scf=scf, vel=vel, root_pose=root_pose, root_motion=root_motion, root_pos=pos, yaw=yaw

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from motion.formats.bvh import read_bvh
-from tests.service.conftest import LiveServer
+from tests.support.servers import LiveServer
 
 
 def test_list_pages_and_filters(live: LiveServer) -> None:

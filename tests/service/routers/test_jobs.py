@@ -14,10 +14,11 @@ from typing import Any
 
 import pytest
 
-from tests.service.conftest import LiveServer, ServerProcess, process_env, wait_for_jobs
-from worker.jobs.bench import delete_redis_namespace, temporary_pg_database
+from mocap_db.postgres import temporary_pg_database
+from tests.support.databases import PG_ADMIN_URL
+from tests.support.servers import LiveServer, ServerProcess, process_env, wait_for_jobs
+from worker.jobs.bench import delete_redis_namespace
 
-PG_ADMIN_URL = "postgresql+psycopg://postgres@127.0.0.1:5432/postgres"
 REDIS_URL = "redis://127.0.0.1:6379/0"
 
 

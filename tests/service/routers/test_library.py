@@ -8,7 +8,7 @@ from pathlib import Path
 import httpx
 
 from motion.sample_data import generate_library
-from tests.service.conftest import LiveServer
+from tests.support.servers import LiveServer
 
 
 def _search(client: httpx.Client, path: Path, **params: object) -> dict[str, object]:

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import httpx
 
-from tests.service.conftest import LiveServer, kinect_records
+from tests.support.servers import LiveServer, kinect_records
 
 
 def _upload(live: LiveServer, path: Path, **params: object) -> httpx.Response:

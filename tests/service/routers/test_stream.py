@@ -20,7 +20,7 @@ from websockets.protocol import State
 from websockets.uri import parse_uri
 
 from motion.gestures import synthesise_clap
-from tests.service.conftest import LiveServer, kinect_records, serving
+from tests.support.servers import LiveServer, kinect_records, serving
 
 
 def clap_records(pose: list[list[float]], start: float, fps: float = 30.0) -> list[dict[str, Any]]:
@@ -132,7 +132,7 @@ def test_bad_messages_get_errors_and_the_stream_goes_on(live: LiveServer) -> Non
     got = asyncio.run(run())
     errors = [m for m in got if m["type"] == "error"]
     assert len(errors) == 6
-    assert {e["error"] for e in errors} >= {"BadMessage", "MotionFormatError"}
+    assert {e["error"] for e in errors} >= {"BadMessage", "MotionFormat"}
     assert got[-1]["code"] == "not_capturing"
 
 

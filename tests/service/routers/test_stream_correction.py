@@ -13,7 +13,7 @@ from typing import Any
 import pytest
 from websockets.asyncio.client import connect
 
-from tests.service.conftest import (
+from tests.support.servers import (
     LiveServer,
     ServerProcess,
     kinect_records,

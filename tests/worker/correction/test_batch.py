@@ -10,7 +10,7 @@ import pytest
 from motion.errors import MotionFormatError
 from motion.formats.bvh import read_bvh
 from motion.formats.kinect_jsonl import read_kinect_jsonl
-from tests.worker.correction.test_training import _write
+from tests.support.correction import write_recording
 from worker.correction.batch import correct_recording
 from worker.correction.model import CorrectionModel
 from worker.correction.simulator import SimulatedRecording
@@ -21,7 +21,7 @@ def test_correct_recording_writes_jsonl_and_bvh_matching_the_live_path(
 ) -> None:
     pair = train_pairs[5]
     recording = tmp_path / "take.jsonl"
-    _write(recording, pair.kinect, pair.tracking)
+    write_recording(recording, pair.kinect, pair.tracking)
     model = small_model.save(tmp_path / "m.npz")
     seen: list[tuple[int, int]] = []
     result = correct_recording(
@@ -62,7 +62,7 @@ def test_a_recording_that_starts_with_lost_frames_is_written_whole(
     pos, states = pair.kinect.copy(), pair.tracking.copy()
     pos[:3], states[:3] = 0.0, 0
     recording = tmp_path / "late.jsonl"
-    _write(recording, pos, states)
+    write_recording(recording, pos, states)
     result = correct_recording(
         recording=recording, model=small_model.save(tmp_path / "m.npz"), out_dir=tmp_path / "o"
     )

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from sklearn.base import clone
 
 from worker.correction.frames import N_FEATURES
 from worker.correction.gp import SparseGPPrior
@@ -32,6 +33,13 @@ def test_constructor_only_stores_parameters_and_fit_returns_self() -> None:
     assert prior.fit(X, Y) is prior
     assert prior.alpha_.shape == (20, 16, 3) and prior.inducing_.shape == (20, 16, N_FEATURES)
     assert prior.length_scale_.shape == (20, N_FEATURES)
+
+
+def test_clone_keeps_the_parameters() -> None:
+    prior = SparseGPPrior(n_inducing=16, n_hyper=30, random_state=1, progress=True, ard=False)
+    twin = clone(prior)
+    assert twin.get_params() == prior.get_params()
+    assert twin.progress  # a run option: not in get_params, still cloned
 
 
 def test_predicts_a_smooth_function_and_is_unsure_far_from_the_data() -> None:

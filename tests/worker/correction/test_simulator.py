@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from motion import skeleton
-from tests.worker.correction.conftest import clean_sample
+from tests.support.correction import clean_sample
 from worker.correction.frames import to_body
 from worker.correction.simulator import (
     Camera,

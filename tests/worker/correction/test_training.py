@@ -7,37 +7,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from motion import skeleton
-from motion.clip import PointMotion
 from motion.errors import MotionFormatError
-from motion.formats.kinect_jsonl import write_kinect_jsonl
+from tests.support.correction import write_pairs, write_recording
 from worker.correction.errors import CorrectionModelError, PairsError
 from worker.correction.frames import N_FEATURES
 from worker.correction.model import CorrectionModel
 from worker.correction.simulator import SimulatedRecording
 from worker.correction.training import correction_error, load_pairs, pair_features
-
-
-def _write(path: Path, positions: np.ndarray, tracking: np.ndarray | None = None) -> None:
-    write_kinect_jsonl(
-        PointMotion(
-            names=list(skeleton.JOINTS),
-            positions=positions,
-            fps=30.0,
-            tracking=tracking,
-            skeleton="kinect_v1",
-            units="m",
-        ),
-        path,
-    )
-
-
-def write_pairs(folder: Path, pairs: list[SimulatedRecording]) -> Path:
-    folder.mkdir(parents=True, exist_ok=True)
-    for i, pair in enumerate(pairs):
-        _write(folder / f"p{i}.kinect.jsonl", pair.kinect, pair.tracking)
-        _write(folder / f"p{i}.truth.jsonl", pair.truth)
-    return folder
 
 
 def test_pairs_round_trip_through_files(
@@ -58,7 +34,7 @@ def test_bad_pair_folders_are_typed_errors_naming_the_file(
     with pytest.raises(PairsError, match=r"p0\.kinect\.jsonl"):
         load_pairs(folder)
     folder = write_pairs(tmp_path / "short", train_pairs[:1])
-    _write(folder / "p0.truth.jsonl", train_pairs[0].truth[:5])
+    write_recording(folder / "p0.truth.jsonl", train_pairs[0].truth[:5])
     with pytest.raises(PairsError, match="5 frames"):
         load_pairs(folder)
     folder = write_pairs(tmp_path / "broken", train_pairs[:1])

@@ -5,7 +5,7 @@ from __future__ import annotations
 import traceback
 from pathlib import Path
 
-from worker.database import make_engine
+from mocap_db import make_engine
 from worker.jobs import store
 from worker.jobs.registry import default_registry
 

@@ -17,9 +17,9 @@ import yaml  # type: ignore[import-untyped]
 from sqlalchemy.engine import Engine
 
 from mocap_cli.app import app
-from tests.conftest import PROJECT_ROOT
-from tests.worker.jobs.conftest import REDIS_URL, wait_for
-from worker.database import make_engine
+from mocap_db import make_engine
+from tests.support.jobs import REDIS_URL, wait_for
+from tests.support.paths import PROJECT_ROOT
 from worker.jobs import store
 from worker.jobs.bench import stop_process
 from worker.jobs.dramatiq_backend import DramatiqEnqueuer
@@ -47,9 +47,10 @@ def option_names(command: Any) -> set[str]:
 
 
 def known_env_vars() -> set[str]:
-    from service.settings import Settings
+    from mocap_common.settings import JobsSettings, Settings
 
-    names = {f"MOCAP_{field.upper()}" for field in Settings.model_fields}
+    fields = [*Settings.model_fields, *JobsSettings.model_fields]
+    names = {f"MOCAP_{field.upper()}" for field in fields if field != "jobs"}
     worker = cli_command(["worker"])
     names |= {p.envvar for p in worker.params if isinstance(getattr(p, "envvar", None), str)}
     return names

@@ -11,9 +11,9 @@ import pytest
 from sqlalchemy import text
 from sqlalchemy.engine import Engine
 
-from tests.worker.jobs.conftest import REDIS_URL, WorkerProcesses, wait_for
+from mocap_db import make_engine
+from tests.support.jobs import REDIS_URL, WorkerProcesses, wait_for
 from tests.worker.jobs.tasks_for_tests import starts
-from worker.database import make_engine
 from worker.jobs import store
 from worker.jobs.dramatiq_backend import DramatiqEnqueuer
 from worker.jobs.models import JobStatus
@@ -174,7 +174,7 @@ def test_a_message_that_arrives_before_the_job_is_due_is_deferred(
 
     from sqlalchemy import update
 
-    from worker.database import utcnow
+    from mocap_db import utcnow
     from worker.jobs.models import JobRecord
 
     # The stale-message sweep would re-send it only at due + 20 s: far from the deferral.

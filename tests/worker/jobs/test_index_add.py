@@ -11,8 +11,8 @@ from typing import Any
 import pytest
 from sqlalchemy import text
 
-from tests.worker.jobs.conftest import REDIS_URL, WorkerProcesses, wait_for
-from worker.database import make_engine
+from mocap_db import make_engine
+from tests.support.jobs import REDIS_URL, WorkerProcesses, wait_for
 from worker.jobs import store
 from worker.jobs.dramatiq_backend import DramatiqEnqueuer
 from worker.jobs.local import start_local_worker
@@ -81,7 +81,7 @@ def test_index_add_gives_the_same_result_in_both_modes(
     # Embedded: SQLite and a local worker process.
     local = setup_dirs(tmp_path / "embedded", library)
     url = f"sqlite:///{tmp_path}/embedded/jobs.db"
-    from worker.migrations import upgrade_database
+    from mocap_db.migrations import upgrade_database
 
     upgrade_database(url)
     engine = make_engine(url)
@@ -163,7 +163,7 @@ def test_index_add_refuses_bad_parameters(registry: TaskRegistry) -> None:
 def test_a_rerun_skips_the_chunks_an_earlier_attempt_committed(
     library: dict[str, Path], tmp_path: Path, registry: TaskRegistry, sqlite_url: str
 ) -> None:
-    from worker.migrations import upgrade_database
+    from mocap_db.migrations import upgrade_database
 
     dirs = setup_dirs(tmp_path / "rerun", library)
     upgrade_database(sqlite_url)

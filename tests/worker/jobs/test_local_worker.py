@@ -10,7 +10,7 @@ from typing import Any
 import pytest
 from sqlalchemy.engine import Engine
 
-from tests.worker.jobs.conftest import LEASE_S, wait_for
+from tests.support.jobs import LEASE_S, wait_for
 from tests.worker.jobs.tasks_for_tests import MODULE as TEST_TASKS
 from tests.worker.jobs.tasks_for_tests import starts
 from worker.jobs import store
@@ -202,7 +202,7 @@ def test_a_restart_with_jobs_queued_and_running_loses_none(
 
 
 def test_the_runtime_the_server_starts(sqlite_url: str, dirs: dict[str, Path]) -> None:
-    from worker.database import make_engine
+    from mocap_db import make_engine
     from worker.jobs.dramatiq_backend import DramatiqEnqueuer
     from worker.jobs.runtime import start_jobs_runtime
 
@@ -234,8 +234,8 @@ def test_sigterm_lets_the_foreground_worker_finish_its_job(
 ) -> None:
     import signal
 
-    from tests.worker.jobs.conftest import WorkerProcesses
-    from worker.database import make_engine
+    from mocap_db import make_engine
+    from tests.support.jobs import WorkerProcesses
 
     procs = WorkerProcesses(tmp_path)
     engine = make_engine(sqlite_url)

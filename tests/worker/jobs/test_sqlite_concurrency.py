@@ -8,8 +8,8 @@ from concurrent.futures import ProcessPoolExecutor
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
+from mocap_db import make_engine
 from tests.worker.jobs.sqlite_writers import write_jobs
-from worker.database import make_engine
 from worker.jobs.models import JobRecord
 
 WRITERS = 8

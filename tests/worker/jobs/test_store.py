@@ -234,7 +234,7 @@ def test_failures_back_off_then_the_job_is_dead(engine: Engine, registry: TaskRe
     with engine.begin() as conn:
         from sqlalchemy import update
 
-        from worker.database import utcnow
+        from mocap_db import utcnow
         from worker.jobs.models import JobRecord
 
         conn.execute(update(JobRecord).values(next_attempt_at=utcnow()))

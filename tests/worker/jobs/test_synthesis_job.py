@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.worker.jobs.conftest import wait_for
-from worker.database import make_engine
+from mocap_db import make_engine
+from tests.support.jobs import wait_for
 from worker.jobs import store
 from worker.jobs.errors import InvalidJobParametersError
 from worker.jobs.local import start_local_worker

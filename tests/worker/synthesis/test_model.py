@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 import pybvh
 import pytest
+from sklearn.base import clone
 
 from motion.clip import BvhClip, BvhJoint
 from motion.formats.bvh import read_bvh, write_bvh
@@ -141,6 +142,12 @@ def test_acceptance_test_uses_the_training_speeds(model: MotionSynthesisModel) -
     assert accepted or rejected == model.accept_retries
     strict = MotionSynthesisModel(**model.get_params())
     assert strict.get_params()["accept_retries"] == model.accept_retries
+
+
+def test_clone_keeps_the_parameters_and_forgets_the_fit(model: MotionSynthesisModel) -> None:
+    twin = clone(model)
+    assert twin.get_params() == model.get_params()
+    assert not hasattr(twin, "models_")
 
 
 def test_corrupt_model_files(tmp_path: Path) -> None:

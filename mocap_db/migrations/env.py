@@ -5,8 +5,12 @@ from __future__ import annotations
 from alembic import context
 from sqlalchemy.engine import Connection
 
-import worker.jobs.models  # noqa: F401  (registers the jobs table on Base.metadata)
-from worker.database import Base, make_engine
+from mocap_db import Base, make_engine
+from service.models import ApiKeyRecord
+from worker.jobs.models import JobRecord
+
+# Every table, imported by name so that Base.metadata holds them all (autogenerate compares it).
+TABLES = (ApiKeyRecord.__table__, JobRecord.__table__)
 
 # Any constant: serialises concurrent migrations on PostgreSQL.
 _PG_MIGRATION_LOCK = 72_650_419

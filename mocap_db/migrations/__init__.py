@@ -15,7 +15,7 @@ from alembic.config import Config
 from alembic.runtime.migration import MigrationContext
 from alembic.script import ScriptDirectory
 
-from worker.database import make_engine
+from mocap_db.engine import make_engine
 
 MIGRATIONS_DIR = Path(__file__).resolve().parent
 

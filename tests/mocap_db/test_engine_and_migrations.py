@@ -13,10 +13,11 @@ from alembic.runtime.migration import MigrationContext
 from sqlalchemy import text
 from sqlalchemy.orm import Session
 
-from tests.worker.jobs.conftest import PG_ADMIN_URL
-from worker.database import ApiKeyRecord, Base, make_engine, read_only, utcnow
-from worker.jobs.bench import temporary_pg_database
-from worker.migrations import current_revision, head_revision, upgrade_database
+from mocap_db import Base, make_engine, read_only, utcnow
+from mocap_db.migrations import current_revision, head_revision, upgrade_database
+from mocap_db.postgres import temporary_pg_database
+from service.models import ApiKeyRecord
+from tests.support.databases import PG_ADMIN_URL
 
 
 def test_the_migrations_create_exactly_the_orm_tables(database_url: str) -> None:

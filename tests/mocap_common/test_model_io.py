@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from indexer.model_io import load_bundle, save_bundle
+from mocap_common.model_io import load_bundle, save_bundle
 
 
 def _bundle(path: Path) -> Path:

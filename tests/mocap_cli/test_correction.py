@@ -1,22 +1,25 @@
-"""The correction commands, run for real in a subprocess on generated data."""
+"""The correction commands (``mocap_cli.correction``), run for real in a subprocess."""
 
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
+from subprocess import CompletedProcess
 
 import pytest
 
-from tests.mocap_cli.test_app import mocap
-from tests.worker.correction.conftest import sample_pairs
-from tests.worker.correction.test_training import _write, write_pairs
-from worker.correction.simulator import Camera
+from worker.correction.simulator import Camera, SimulatedRecording
 
 pytestmark = pytest.mark.slow
 
+Mocap = Callable[..., CompletedProcess[str]]
+SamplePairs = Callable[..., list[SimulatedRecording]]
+WritePairs = Callable[..., Path]
+
 
 @pytest.fixture(scope="module")
-def trained(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+def trained(mocap: Mocap, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     root = tmp_path_factory.mktemp("cli")
     library = root / "library"
     result = mocap("sample-data", library, "--clips-per-class", "1", "--seed", "5")
@@ -33,11 +36,17 @@ def trained(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     return model, library
 
 
-def test_correct_writes_jsonl_or_bvh(trained: tuple[Path, Path], tmp_path: Path) -> None:
+def test_correct_writes_jsonl_or_bvh(
+    mocap: Mocap,
+    sample_pairs: SamplePairs,
+    write_recording: Callable[..., None],
+    trained: tuple[Path, Path],
+    tmp_path: Path,
+) -> None:
     model, _ = trained
     pair = sample_pairs(("wave",), (Camera(),), seed=9)[0]
     recording = tmp_path / "take.jsonl"
-    _write(recording, pair.kinect, pair.tracking)
+    write_recording(recording, pair.kinect, pair.tracking)
     for out in (tmp_path / "fixed.jsonl", tmp_path / "fixed.bvh"):
         result = mocap("correct", recording, "--model", model, "--out", out)
         assert result.returncode == 0, result.stderr
@@ -45,7 +54,11 @@ def test_correct_writes_jsonl_or_bvh(trained: tuple[Path, Path], tmp_path: Path)
 
 
 def test_eval_on_pairs_and_clips_prints_the_ablation_and_writes_the_figure(
-    trained: tuple[Path, Path], tmp_path: Path
+    mocap: Mocap,
+    sample_pairs: SamplePairs,
+    write_pairs: WritePairs,
+    trained: tuple[Path, Path],
+    tmp_path: Path,
 ) -> None:
     model, library = trained
     pairs = write_pairs(tmp_path / "pairs", sample_pairs(("clap", "kick"), (Camera(),), seed=4))
@@ -80,7 +93,7 @@ def test_eval_on_pairs_and_clips_prints_the_ablation_and_writes_the_figure(
     assert json.loads((out / "correction.json").read_text())["pairs"]["pairs"] == 2
 
 
-def test_bench_prints_rate_and_latency(trained: tuple[Path, Path]) -> None:
+def test_bench_prints_rate_and_latency(mocap: Mocap, trained: tuple[Path, Path]) -> None:
     model, _ = trained
     result = mocap("bench", "correction", "--model", model, "--frames", "200", "--repeats", "1")
     assert result.returncode == 0, result.stderr
@@ -92,7 +105,7 @@ def test_bench_prints_rate_and_latency(trained: tuple[Path, Path]) -> None:
 
 
 def test_bad_inputs_are_cli_errors_with_file_and_line(
-    trained: tuple[Path, Path], tmp_path: Path
+    mocap: Mocap, trained: tuple[Path, Path], tmp_path: Path
 ) -> None:
     model, _ = trained
     bad = tmp_path / "bad.jsonl"
@@ -100,10 +113,12 @@ def test_bad_inputs_are_cli_errors_with_file_and_line(
     result = mocap("correct", bad, "--model", model, "--out", tmp_path / "x.jsonl")
     assert result.returncode == 2 and "bad.jsonl:1" in result.stderr
     result = mocap("correct", bad, "--model", tmp_path / "missing.npz", "--out", tmp_path / "x.bvh")
-    assert result.returncode == 2 and "CorrectionModelError" in result.stderr
+    assert result.returncode == 2 and "CorrectionModel" in result.stderr
 
 
-def test_train_on_given_pairs(tmp_path: Path) -> None:
+def test_train_on_given_pairs(
+    mocap: Mocap, sample_pairs: SamplePairs, write_pairs: WritePairs, tmp_path: Path
+) -> None:
     labels = ("wave", "punch", "clap", "squat", "kick")
     pairs = write_pairs(tmp_path / "pairs", sample_pairs(labels, (Camera(),), seed=7))
     model = tmp_path / "own.npz"
@@ -116,4 +131,4 @@ def test_train_on_given_pairs(tmp_path: Path) -> None:
     assert summary["source"] == "pairs" and summary["pairs"] == 4
     assert summary["validation_pairs"] == 1 and model.is_file()
     result = mocap("correction", "train", "--pairs", tmp_path / "none", "--model", model)
-    assert result.returncode == 2 and "PairsError" in result.stderr
+    assert result.returncode == 2 and "Pairs" in result.stderr

@@ -1,4 +1,4 @@
-"""The shared database: the declarative ``Base``, the engine factory and the API keys table.
+"""The declarative ``Base``, the UTC time type and the engine factory (SQLite or PostgreSQL).
 
 SQLite is the default (a file, nothing to install); PostgreSQL (psycopg 3) is used when the URL
 says so. On SQLite every connection runs in WAL mode with a ``busy_timeout``, and transactions
@@ -16,9 +16,9 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import DateTime, Dialect, String, create_engine, event
+from sqlalchemy import DateTime, Dialect, create_engine, event
 from sqlalchemy.engine import URL, Connection, Engine, make_url
-from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column, sessionmaker
+from sqlalchemy.orm import DeclarativeBase, Session, sessionmaker
 from sqlalchemy.pool import ConnectionPoolEntry
 from sqlalchemy.types import TypeDecorator
 
@@ -57,22 +57,8 @@ def utcnow() -> datetime:
 
 
 class Base(DeclarativeBase):
-    """The declarative base of every table of the service (API keys, jobs)."""
-
-
-class ApiKeyRecord(Base):
-    """One API key: the server's key logic (``service/api_keys.py``) reads and writes it."""
-
-    __tablename__ = "api_keys"
-
-    id: Mapped[str] = mapped_column(String(32), primary_key=True)
-    name: Mapped[str] = mapped_column(String(200), nullable=False)
-    prefix: Mapped[str] = mapped_column(String(16), nullable=False, index=True)
-    secret_hash: Mapped[str] = mapped_column(String(128), nullable=False)
-    scopes: Mapped[str] = mapped_column(String(200), nullable=False)
-    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), nullable=False)
-    revoked_at: Mapped[datetime | None] = mapped_column(UTCDateTime(), nullable=True)
-    last_used_at: Mapped[datetime | None] = mapped_column(UTCDateTime(), nullable=True)
+    """The declarative base of every table (API keys: ``service/models.py``; jobs:
+    ``worker/jobs/models.py``)."""
 
 
 def normalise_url(url: str | URL) -> URL:

@@ -1,0 +1,1 @@
+"""What every engine shares: model bundle I/O, progress bars and thread settings."""
