@@ -45,7 +45,13 @@ def serve(
 
     settings = load_settings(database_url=database_url, index_dir=index, data_dir=data_dir)
     if workers == 1:
-        uvicorn.run(create_app(settings), host=host, port=port, log_level=log_level)
+        uvicorn.run(
+            create_app(settings),
+            host=host,
+            port=port,
+            log_level=log_level,
+            timeout_graceful_shutdown=settings.shutdown_timeout_s,
+        )
     else:
         import os
 
@@ -57,6 +63,7 @@ def serve(
             port=port,
             workers=workers,
             log_level=log_level,
+            timeout_graceful_shutdown=settings.shutdown_timeout_s,
         )
 
 

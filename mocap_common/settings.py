@@ -64,6 +64,12 @@ class Settings(BaseSettings):
     ws_queue_frames: int = Field(256, ge=8, description="Frames buffered per connection")
     ws_max_capture_s: float = Field(60.0, gt=0, description="Longest capture of a query")
     ws_idle_timeout_s: float = Field(120.0, gt=0)
+    shutdown_timeout_s: int = Field(
+        5, ge=1, description="Longest wait (s) for open requests and streams at SIGTERM"
+    )
+    ws_send_timeout_s: float = Field(
+        10.0, gt=0, description="A stream whose client reads nothing for this long is closed"
+    )
 
     def environment(self) -> dict[str, str]:
         """These settings as ``MOCAP_*`` variables (for processes started with them)."""

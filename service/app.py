@@ -18,6 +18,7 @@ from mocap_common.settings import Settings
 from mocap_db import make_engine
 from mocap_db.migrations import upgrade_database
 from schemas.api import FramesSearchRequest
+from service import log_redaction
 from service.api_keys import KeyVerifier
 from service.body_limit import BodySizeLimitMiddleware
 from service.errors import install_error_handlers
@@ -81,6 +82,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        log_redaction.install()
         engine = prepare_database(settings.database_url)
         holder = IndexHolder(settings.index_dir)
         if not holder.try_load():

@@ -7,6 +7,7 @@ was accepted is on disk before the request returns.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import re
@@ -15,7 +16,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from indexer.library_index import BuildReport, add_to_index, remove_from_index
-from motion.formats import MOTION_SUFFIXES
+from motion.errors import LimitExceededError, MotionError
+from motion.formats import MOTION_SUFFIXES, read_motion
+from motion.limits import ReadLimits
 from service.errors import BadRequestError
 from service.index_holder import IndexHolder
 
@@ -38,6 +41,32 @@ def safe_name(filename: str) -> str:
             f"{filename!r}: unsupported extension; use one of {', '.join(sorted(MOTION_SUFFIXES))}"
         )
     return cleaned[:120]
+
+
+def check_limits(uploads: Sequence[Upload], *, limits: ReadLimits) -> None:
+    """Read each upload within ``limits``: a file over one raises (the whole request fails).
+
+    Other problems of a file (not a motion, no mappable skeleton) are left to the indexer, which
+    reports that file as skipped and adds the others.
+    """
+    for upload in uploads:
+        try:
+            read_motion(upload.data, name=Path(upload.filename).name, limits=limits)
+        except LimitExceededError:
+            raise
+        except MotionError:
+            continue
+
+
+def _discard(path: Path, data_dir: Path) -> None:
+    """Remove a stored upload that was refused (and its folder, once empty)."""
+    library = (data_dir / "library").resolve()
+    target = path.resolve()
+    if library not in target.parents:
+        return
+    target.unlink(missing_ok=True)
+    with contextlib.suppress(OSError):
+        target.parent.rmdir()
 
 
 def store_upload(upload: Upload, *, data_dir: Path, folder: Path | None = None) -> Path:
@@ -65,9 +94,16 @@ def add_uploads(
     label: str | None = None,
     tags: Sequence[str] = (),
 ) -> BuildReport:
-    """Store the uploads, add them to the bundle with its own models, and reload it."""
+    """Store the uploads, add them to the bundle with its own models, and reload it.
+
+    A file the indexer skips (it cannot be read or mapped) is removed again: only clips of the
+    library stay under ``<data_dir>/library``.
+    """
     paths = [store_upload(u, data_dir=data_dir) for u in uploads]
-    return add_paths(holder=holder, paths=paths, label=label, tags=tags)
+    report = add_paths(holder=holder, paths=paths, label=label, tags=tags)
+    for file, _reason in report.skipped:
+        _discard(Path(file), data_dir)
+    return report
 
 
 def add_paths(

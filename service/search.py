@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -21,6 +20,7 @@ from motion.normalise import NormalisedMotion, normalise
 from motion.pipeline import read_common
 from schemas.api import ClipFilterIn
 from service.errors import BadRequestError, NotFoundError
+from service.json_body import loads_bounded
 
 
 def query_limits(settings: Settings) -> ReadLimits:
@@ -52,14 +52,10 @@ def clip_filter(filters: ClipFilterIn | None) -> ClipFilter | None:
     )
 
 
-def _reject_constant(token: str) -> float:
-    raise ValueError(f"{token} is not a JSON number")
-
-
 def parse_json(body: bytes, *, name: str) -> Any:
-    """Strict JSON: ``NaN`` and ``Infinity`` are refused, as the wire format says."""
+    """Strict, bounded JSON (:func:`~service.json_body.loads_bounded`); else a typed error."""
     try:
-        return json.loads(body, parse_constant=_reject_constant)
+        return loads_bounded(body)
     except (ValueError, UnicodeDecodeError) as exc:
         raise MotionFormatError(f"not valid JSON: {exc}", file=name) from exc
 

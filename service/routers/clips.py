@@ -22,9 +22,10 @@ from schemas.api import ClipFilterIn, ClipOut, ClipPage, MotionOut, SearchRespon
 from service import search as search_service
 from service.deps import IndexDep, SearchKey, SettingsDep
 from service.errors import NotFoundError
+from service.json_body import BoundedJSONRoute
 from service.routers.common import errors, filter_params
 
-router = APIRouter(prefix="/v1/clips", tags=["clips"])
+router = APIRouter(prefix="/v1/clips", tags=["clips"], route_class=BoundedJSONRoute)
 ClipId = Annotated[int, PathParam(ge=0, le=2**62, description="Clip id")]
 _plot_lock = threading.Lock()
 

@@ -5,13 +5,15 @@ from __future__ import annotations
 from typing import Annotated, Any
 
 from fastapi import Query, Request
+from fastapi.concurrency import run_in_threadpool
 from pydantic import Field
 from starlette.datastructures import UploadFile
 
 from mocap_common.settings import Settings
 from schemas.api import ClipFilterIn, ErrorBody
 from service.errors import BadRequestError, UnsupportedMediaTypeError
-from service.library_admin import Upload, safe_name
+from service.library_admin import Upload, check_limits, safe_name
+from service.search import query_limits
 
 
 def errors(*codes: int) -> dict[int | str, dict[str, Any]]:
@@ -95,4 +97,8 @@ async def read_uploads(request: Request, settings: Settings) -> list[Upload]:
         raise BadRequestError("no file parts named 'files' in the body")
     for upload in uploads:
         safe_name(upload.filename)
+    # One frame limit for every motion the server takes: a file over it refuses the request
+    # before anything is stored.
+    limits = query_limits(settings)
+    await run_in_threadpool(check_limits, uploads, limits=limits)
     return uploads

@@ -8,9 +8,10 @@ from sqlalchemy import text
 
 from schemas.api import Health, Readiness
 from service.deps import AdminKey, StateDep
+from service.json_body import BoundedJSONRoute
 from service.routers.common import errors
 
-router = APIRouter(tags=["health"])
+router = APIRouter(tags=["health"], route_class=BoundedJSONRoute)
 
 
 @router.get("/healthz", response_model=Health, summary="The process is up")

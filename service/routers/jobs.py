@@ -23,6 +23,7 @@ from service.errors import (
     ForbiddenError,
     NotFoundError,
 )
+from service.json_body import BoundedJSONRoute
 from service.routers.common import errors, files_body, read_uploads
 from worker.jobs import (
     JobFilter,
@@ -39,7 +40,7 @@ from worker.jobs import (
 from worker.jobs.models import JobStatus
 from worker.jobs.results import result_dir, uploads_dir
 
-router = APIRouter(prefix="/v1", tags=["jobs"])
+router = APIRouter(prefix="/v1", tags=["jobs"], route_class=BoundedJSONRoute)
 JobId = Annotated[str, PathParam(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_-]+$")]
 KindName = Annotated[str, Field(min_length=1, max_length=64)]
 Kind = Annotated[str, PathParam(min_length=1, max_length=64, pattern=r"^[a-z0-9-]+$")]

@@ -11,10 +11,11 @@ from starlette.concurrency import run_in_threadpool
 from schemas.api import AddClipsResponse, IndexInfo, RemoveClipsRequest, RemoveClipsResponse
 from service import library_admin
 from service.deps import AdminKey, HolderDep, IngestKey, SearchKey, SettingsDep, StateDep
+from service.json_body import BoundedJSONRoute
 from service.routers.clips import ClipId, clip_out
 from service.routers.common import errors, files_body, read_uploads
 
-router = APIRouter(prefix="/v1", tags=["library"])
+router = APIRouter(prefix="/v1", tags=["library"], route_class=BoundedJSONRoute)
 
 
 @router.post(

@@ -13,9 +13,10 @@ from schemas.api import ClipFilterIn, FramesSearchRequest, SearchResponse
 from service import search as search_service
 from service.deps import IndexDep, SearchKey, SettingsDep, StateDep
 from service.errors import BadRequestError, InvalidRequestError, UnsupportedMediaTypeError
+from service.json_body import BoundedJSONRoute
 from service.routers.common import errors, filter_params
 
-router = APIRouter(prefix="/v1", tags=["search"])
+router = APIRouter(prefix="/v1", tags=["search"], route_class=BoundedJSONRoute)
 
 SEARCH_BODY: dict[str, Any] = {
     "requestBody": {

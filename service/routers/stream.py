@@ -32,11 +32,12 @@ from service.errors import (
     error_body,
     status_of,
 )
+from service.json_body import MAX_JSON_DEPTH, BoundedJSONRoute, value_depth
 from service.state import AppState
 from service.stream import Message, SearchRequest, StreamSession
 
 log = logging.getLogger("mocap.service.stream")
-router = APIRouter(tags=["stream"])
+router = APIRouter(tags=["stream"], route_class=BoundedJSONRoute)
 
 CLOSE_NORMAL = 1000
 CLOSE_GOING_AWAY = 1001
@@ -48,6 +49,10 @@ CLOSE_UNAUTHORISED = 4401
 CLOSE_FORBIDDEN = 4403
 CLOSE_RATE_LIMITED = 4429
 _IMPORTANT_BACKLOG = 64  # replies other than corrected frames a non-reading client may owe
+
+
+_CLOSE_WAIT_S = 2.0
+"""Longest wait for a stream's tasks and its close frame once it ends."""
 
 
 class _CloseError(Exception):
@@ -68,9 +73,13 @@ def _decode(message: Mapping[str, Any], limit: int) -> tuple[Any, bool]:
         except MotionError as exc:
             return {"type": "invalid", "detail": str(exc)}, False
     try:
-        return msgpack.unpackb(data or b"", raw=False, strict_map_key=True), True
+        value = msgpack.unpackb(data or b"", raw=False, strict_map_key=True)
     except Exception as exc:
         return {"type": "invalid", "detail": f"not valid msgpack: {type(exc).__name__}"}, True
+    if (depth := value_depth(value)) > MAX_JSON_DEPTH:
+        detail = f"nested {depth} levels deep; the limit is {MAX_JSON_DEPTH}"
+        return {"type": "invalid", "detail": detail}, True
+    return value, True
 
 
 class _Connection:
@@ -178,6 +187,16 @@ class _Connection:
             await self._write(message)
 
     async def _write(self, message: Message) -> None:
+        # A client that stops reading blocks the send once the socket buffers are full: give up
+        # on it rather than hold its slot (and the server's shutdown) for ever.
+        timeout = self.settings.ws_send_timeout_s
+        try:
+            await asyncio.wait_for(self._send(message), timeout=timeout)
+        except TimeoutError:
+            reason = f"the client read nothing for {timeout:g} s"
+            raise _CloseError(CLOSE_POLICY, reason) from None
+
+    async def _send(self, message: Message) -> None:
         if self.binary:
             await self.ws.send_bytes(msgpack.packb(message, use_bin_type=True))
         else:
@@ -262,13 +281,13 @@ async def stream(websocket: WebSocket) -> None:
         if tasks[0] in done and tasks[0].exception() is None:
             code = -1  # the client closed the connection
     finally:
-        for task in [*tasks, *conn.searches]:
-            task.cancel()
-        for task in [*tasks, *conn.searches]:
-            with contextlib.suppress(BaseException):
-                await task
+        # The slot is freed first, however the socket died; nothing below may block for long.
         state.stream_connections -= 1
         state.metrics.ws_connections.dec()
+        pending = [*tasks, *conn.searches]
+        for task in pending:
+            task.cancel()
+        await asyncio.wait(pending, timeout=_CLOSE_WAIT_S)
         if code != -1 and websocket.client_state == WebSocketState.CONNECTED:
             with contextlib.suppress(Exception):
-                await websocket.close(code=code, reason=reason)
+                await asyncio.wait_for(websocket.close(code=code, reason=reason), _CLOSE_WAIT_S)

@@ -155,10 +155,14 @@ class ServerProcess:
         engine.dispose()
         self.proc: subprocess.Popen[bytes] | None = None
 
-    def start(self) -> None:
+    def start(self, *, log_level: str = "warning", log: Path | None = None) -> None:
+        """Run ``mocap serve``; its output goes to ``log`` when given."""
         cmd = [sys.executable, "-m", "mocap_cli", "serve", "--index", str(self.index)]
-        cmd += ["--port", str(self.port), "--log-level", "warning"]
-        self.proc = subprocess.Popen(cmd, env=self.env, cwd=self.root)
+        cmd += ["--port", str(self.port), "--log-level", log_level]
+        out = log.open("wb") if log is not None else None
+        self.proc = subprocess.Popen(
+            cmd, env=self.env, cwd=self.root, stdout=out, stderr=subprocess.STDOUT if out else None
+        )
         deadline = time.monotonic() + 60
         while True:
             try:

@@ -11,11 +11,15 @@ same database cooperate.
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import logging
 import multiprocessing
 import multiprocessing.synchronize
 import os
 import signal
+import sys
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -25,9 +29,11 @@ from pathlib import Path
 from mocap_db import make_engine
 from worker.jobs.registry import default_registry
 from worker.jobs.runner import JobRunner, make_worker_id, run_claimed
-from worker.jobs.store import claim_next, sweep_expired_leases
+from worker.jobs.store import claim_next, end_leases_of_gone_workers, sweep_expired_leases
 
 log = logging.getLogger("worker.jobs")
+
+_PR_SET_PDEATHSIG = 1  # <sys/prctl.h>
 
 
 @dataclass(frozen=True)
@@ -84,6 +90,13 @@ def run_worker_loop(
     next_sweep = 0.0
     log.info("local worker %s: kinds %s", worker_id, ", ".join(kinds))
     try:
+        # A worker of this host that died (its server was killed) left its job running: the
+        # first sweep below re-queues it now rather than when its lease lapses.
+        if orphaned := end_leases_of_gone_workers(engine=engine):
+            log.info("jobs of workers that are gone: %s", orphaned)
+    except Exception:
+        log.warning("looking for jobs of gone workers failed", exc_info=True)
+    try:
         while not should_stop():
             now = time.monotonic()
             if now >= next_sweep:
@@ -123,12 +136,36 @@ def _child_main(
     )
     # The parent decides when we stop; Ctrl-C in a terminal reaches the whole group.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # If the server dies without stopping us (SIGKILL, OOM), die too rather than run on orphaned.
+    _die_with_parent(parent_pid)
     run_worker_loop(
         settings,
         should_stop=lambda: stop.is_set() or os.getppid() != parent_pid,
         wait=wake.wait,
         clear_wake=wake.clear,
     )
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """Ask Linux for SIGKILL when the parent dies (``PR_SET_PDEATHSIG``); elsewhere, and as a
+    second guard, a watchdog thread ends the process once its parent is gone.
+
+    Linux sends the signal when the *thread* that started the process ends: start the worker
+    from a thread that lives as long as it should (the server's lifespan, a main thread).
+    """
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(1.0)
+        os._exit(1)
+
+    if os.getppid() != parent_pid:  # the parent died before the request took effect
+        os._exit(1)
+    threading.Thread(target=watch, name="parent-watchdog", daemon=True).start()
 
 
 class LocalWorkerHandle:

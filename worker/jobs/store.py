@@ -17,8 +17,10 @@ import base64
 import binascii
 import json
 import math
+import os
+import socket
 import uuid
-from collections.abc import Collection, Sequence
+from collections.abc import Callable, Collection, Sequence
 from datetime import datetime, timedelta
 from enum import StrEnum
 from pathlib import Path
@@ -538,6 +540,43 @@ def sweep_expired_leases(*, engine: Engine, limit: int = 500) -> SweepReport:
                 row.enqueued_at = now
                 report.requeued.append(row.id)
     return report
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # someone else's process: alive
+    return True
+
+
+def end_leases_of_gone_workers(
+    *, engine: Engine, host: str | None = None, is_alive: Callable[[int], bool] = _pid_alive
+) -> list[str]:
+    """Running jobs claimed on this host by a process that no longer exists: end their leases
+    now, so that the next sweep re-queues them without waiting for the lease to lapse.
+
+    A worker id reads ``host:pid:role:random`` (:func:`worker.jobs.runner.make_worker_id`). Only
+    ids of this host are judged; a pid that was reused counts as alive (the lease then decides).
+    """
+    host = host if host is not None else socket.gethostname()[:100]
+    now = utcnow()
+    ended: list[str] = []
+    query = (
+        select(JobRecord)
+        .where(JobRecord.status == JobStatus.running.value, JobRecord.worker_id.like(f"{host}:%"))
+        .with_for_update(skip_locked=True)
+    )
+    with Session(engine) as session, session.begin():
+        for row in session.scalars(query):
+            parts = (row.worker_id or "").rsplit(":", 3)
+            ours = len(parts) == 4 and parts[0] == host and parts[1].isdigit()
+            if ours and not is_alive(int(parts[1])):
+                row.lease_expires_at = now - timedelta(microseconds=1)
+                ended.append(row.id)
+    return ended
 
 
 def requeue_stale(*, engine: Engine, older_than_s: float, limit: int = 500) -> list[str]:

@@ -275,6 +275,19 @@ def test_lease_expiry_on_the_last_attempt_makes_the_job_dead(
     assert dead.status == JobStatus.dead and "lost" in (dead.error or "")
 
 
+def test_leases_of_gone_local_workers_end_at_once(engine: Engine, registry: TaskRegistry) -> None:
+    gone = store.submit_job(engine=engine, kind="noop", registry=registry).job
+    alive = store.submit_job(engine=engine, kind="noop", registry=registry).job
+    other = store.submit_job(engine=engine, kind="noop", registry=registry).job
+    for worker_id in ("h1:101:local:aa", "h1:202:local:bb", "h2:101:local:cc"):
+        assert store.claim_next(engine=engine, worker_id=worker_id, lease_s=600) is not None
+    ended = store.end_leases_of_gone_workers(engine=engine, host="h1", is_alive=lambda p: p == 202)
+    assert ended == [gone.id]  # h2 is another host: its pids say nothing here
+    assert store.sweep_expired_leases(engine=engine).requeued == [gone.id]
+    assert store.get_job(engine=engine, job_id=alive.id).status == JobStatus.running
+    assert store.get_job(engine=engine, job_id=other.id).status == JobStatus.running
+
+
 def test_stale_queued_jobs_are_offered_again(engine: Engine, registry: TaskRegistry) -> None:
     job = store.submit_job(engine=engine, kind="noop", registry=registry).job
     assert store.requeue_stale(engine=engine, older_than_s=60) == []
