@@ -24,6 +24,7 @@ def errors(*codes: int) -> dict[int | str, dict[str, Any]]:
         403: "The key lacks the scope this route needs",
         404: "Not found",
         409: "Conflict",
+        410: "Gone: the job ended without a result (cancelled, failed or dead)",
         413: "Too large (body size, frames or joints)",
         415: "Unsupported media type",
         422: "Malformed input: the detail names the problem (file and line when it has them)",

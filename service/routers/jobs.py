@@ -40,6 +40,8 @@ from worker.jobs import (
 from worker.jobs.models import JobStatus
 from worker.jobs.results import result_dir, uploads_dir
 
+_BYTES = "application/octet-stream"
+
 router = APIRouter(prefix="/v1", tags=["jobs"], route_class=BoundedJSONRoute)
 JobId = Annotated[str, PathParam(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_-]+$")]
 KindName = Annotated[str, Field(min_length=1, max_length=64)]
@@ -178,10 +180,16 @@ def cancel(job_id: JobId, state: StateDep, key: JobsKey) -> JobInfo:
     response_class=Response,
     responses={
         200: {
-            "description": "One result file, or a zip of all of them",
-            "content": {"application/octet-stream": {"schema": {"type": "string"}}},
+            "description": (
+                "One file (`?file=NAME`, or the only file of the result) as bytes; else a zip "
+                "of every file"
+            ),
+            "content": {
+                "application/octet-stream": {"schema": {"type": "string", "format": "binary"}},
+                "application/zip": {"schema": {"type": "string", "format": "binary"}},
+            },
         },
-        **errors(404, 409),
+        **errors(404, 409, 410),
     },
     summary="A finished job's result: ?file=NAME for one file, else a zip of every file",
 )
@@ -201,10 +209,12 @@ def result(
     if file is not None:
         for path in files:
             if path.relative_to(root).as_posix() == file:
-                return FileResponse(path, filename=path.name)
+                return FileResponse(path, filename=path.name, media_type=_BYTES)
         raise NotFoundError(f"job {job_id} has no result file {file!r}")
+    if not files:
+        raise NotFoundError(f"job {job_id} succeeded without result files")
     if len(files) == 1:
-        return FileResponse(files[0], filename=files[0].name)
+        return FileResponse(files[0], filename=files[0].name, media_type=_BYTES)
     buffer = io.BytesIO()
     with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as archive:
         for path in files:

@@ -57,6 +57,12 @@ def test_batch_list_cancel_and_unfinished_result(live: LiveServer) -> None:
         cancelled = client.delete(f"/v1/jobs/{ids[0]}")
         assert cancelled.status_code == 200 and cancelled.json()["status"] == "cancelled"
         assert client.get(f"/v1/jobs/{ids[0]}").json()["status"] == "cancelled"
+        gone = client.get(f"/v1/jobs/{ids[0]}/result")
+        assert gone.status_code == 410 and gone.json()["error"] == "JobResultUnavailable"
+        documented = client.get("/openapi.json").json()["paths"]["/v1/jobs/{job_id}/result"]
+        responses = documented["get"]["responses"]
+        assert {"200", "404", "409", "410"} <= set(responses)
+        assert set(responses["200"]["content"]) == {"application/octet-stream", "application/zip"}
         bad_batch = client.post(
             "/v1/jobs/sleep/batch",
             json={"jobs": [{"parameters": {"seconds": 1}}, {"parameters": {"seconds": -5}}]},
@@ -119,7 +125,9 @@ def _index_add_through_api(server: ServerProcess, files: list[Path]) -> dict[str
         ).json()["job"]
         (done,) = wait_for_jobs(client, [job["id"]])
         assert done["status"] == "succeeded", done
-        report = json.loads(client.get(f"/v1/jobs/{job['id']}/result").content)
+        result = client.get(f"/v1/jobs/{job['id']}/result")
+        assert result.headers["content-type"] == "application/octet-stream"  # as documented
+        report = json.loads(result.content)
         deadline = time.monotonic() + 20
         while client.get("/v1/index").json()["clips"] != before + len(files):
             assert time.monotonic() < deadline, "the server did not reload the bundle"
