@@ -102,7 +102,8 @@ class IndexHolder:
         with self._lock:
             loaded = self._current
             if loaded is None:
-                reason = self.last_error or f"no index bundle at {self.index_dir}"
+                # The reason names server paths: it is in the log (app start, reloads), not here.
+                reason = "it could not be opened" if self.last_error else "no bundle yet"
                 raise NotReadyError(f"the index is not loaded: {reason}")
             loaded.users += 1
         try:

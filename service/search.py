@@ -21,6 +21,7 @@ from motion.pipeline import read_common
 from schemas.api import ClipFilterIn
 from service.errors import BadRequestError, NotFoundError
 from service.json_body import loads_bounded
+from service.paths import public_path
 
 
 def query_limits(settings: Settings) -> ReadLimits:
@@ -81,8 +82,12 @@ def motion_from_frames(
     return normalise(map_to_common(motion), mode="clip")
 
 
-def hits_out(hits: Sequence[Hit]) -> list[dict[str, Any]]:
-    return [{"rank": rank, **hit.as_dict()} for rank, hit in enumerate(hits, 1)]
+def hits_out(hits: Sequence[Hit], *, roots: Sequence[Path] = ()) -> list[dict[str, Any]]:
+    """Ranked hits as the API shows them (source paths made public)."""
+    return [
+        {"rank": rank, **hit.as_dict(), "source_path": public_path(hit.source_path, roots=roots)}
+        for rank, hit in enumerate(hits, 1)
+    ]
 
 
 def run_search(
@@ -95,15 +100,19 @@ def run_search(
     exclude: Sequence[int] = (),
     query: dict[str, Any],
     read_ms: float = 0.0,
+    roots: Sequence[Path] = (),
 ) -> dict[str, Any]:
-    """Search and shape the response body of :class:`schemas.api.SearchResponse`."""
+    """Search and shape the response body of :class:`schemas.api.SearchResponse`.
+
+    ``roots``: the folders shown paths are relative to (:func:`service.paths.path_roots`).
+    """
     chosen = check_method(method)
     hits, timings = index.search(motion, k=k, method=chosen, filters=filters, exclude=exclude)
     return {
         "method": chosen,
         "k": k,
         "query": {**query, "frames": motion.n_frames, "fps": motion.fps},
-        "results": hits_out(hits),
+        "results": hits_out(hits, roots=roots),
         "timings_ms": {"read_ms": read_ms, **timings},
     }
 
@@ -117,6 +126,7 @@ def search_upload(
     method: str | None,
     filters: ClipFilter | None,
     limits: ReadLimits,
+    roots: Sequence[Path] = (),
 ) -> dict[str, Any]:
     start = time.perf_counter()
     motion = motion_from_upload(data, filename=filename, limits=limits)
@@ -129,6 +139,7 @@ def search_upload(
         filters=filters,
         query={"name": filename, "bytes": len(data)},
         read_ms=read_ms,
+        roots=roots,
     )
 
 
@@ -139,6 +150,7 @@ def search_similar(
     k: int,
     method: str | None,
     filters: ClipFilter | None,
+    roots: Sequence[Path] = (),
 ) -> dict[str, Any]:
     """Query by example: a library clip against the rest of the library."""
     record = index.bundle.clip(clip_id)
@@ -152,13 +164,14 @@ def search_similar(
         method=method,
         filters=filters,
         exclude=[clip_id],
-        query={"id": clip_id, "name": record.source_path},
+        query={"id": clip_id, "name": public_path(record.source_path, roots=roots)},
         read_ms=read_ms,
+        roots=roots,
     )
 
 
 def load_clip_motion(source_path: str) -> NormalisedMotion:
     path = Path(source_path)
     if not path.is_file():
-        raise NotFoundError(f"the clip's source file {source_path} is no longer on the server")
+        raise NotFoundError(f"the clip's source file {path.name} is no longer on the server")
     return load_clip(path).motion

@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import tempfile
 import threading
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -23,6 +24,7 @@ from service import search as search_service
 from service.deps import IndexDep, SearchKey, SettingsDep
 from service.errors import NotFoundError
 from service.json_body import BoundedJSONRoute
+from service.paths import path_roots, public_path
 from service.routers.common import errors, filter_params
 
 router = APIRouter(prefix="/v1/clips", tags=["clips"], route_class=BoundedJSONRoute)
@@ -30,12 +32,13 @@ ClipId = Annotated[int, PathParam(ge=0, le=2**62, description="Clip id")]
 _plot_lock = threading.Lock()
 
 
-def clip_out(record: ClipRecord) -> ClipOut:
+def clip_out(record: ClipRecord, *, roots: Sequence[Path] = ()) -> ClipOut:
+    """A catalog record as the API shows it (its source path made public)."""
     return ClipOut(
         id=record.id,
         label=record.label,
         tags=list(record.tags),
-        source_path=record.source_path,
+        source_path=public_path(record.source_path, roots=roots),
         content_hash=record.content_hash,
         skeleton=record.skeleton,
         fps=record.fps,
@@ -66,12 +69,14 @@ def list_clips(
         offset=offset,
     )
     total = int(index.bundle.ids_matching(where).size)
-    return ClipPage(items=[clip_out(r) for r in records], total=total, offset=offset, limit=limit)
+    roots = path_roots(settings)
+    items = [clip_out(r, roots=roots) for r in records]
+    return ClipPage(items=items, total=total, offset=offset, limit=limit)
 
 
 @router.get("/{clip_id}", response_model=ClipOut, responses=errors(404, 503), summary="One clip")
-def get_clip(clip_id: ClipId, index: IndexDep, _key: SearchKey) -> ClipOut:
-    return clip_out(index.bundle.clip(clip_id))
+def get_clip(clip_id: ClipId, index: IndexDep, settings: SettingsDep, _key: SearchKey) -> ClipOut:
+    return clip_out(index.bundle.clip(clip_id), roots=path_roots(settings))
 
 
 def _source(record: ClipRecord) -> Path:
@@ -186,4 +191,5 @@ def similar(
         k=min(k, settings.max_k),
         method=method,
         filters=search_service.clip_filter(filters),
+        roots=path_roots(settings),
     )

@@ -27,7 +27,8 @@ def healthz() -> Health:
 )
 def readyz(state: StateDep) -> JSONResponse:
     checks: dict[str, str] = {}
-    checks["index"] = "ok" if state.holder.loaded else (state.holder.last_error or "not loaded")
+    # The holder's error names server paths: it is logged, not shown to unauthenticated callers.
+    checks["index"] = "ok" if state.holder.loaded else "not loaded (see the server log)"
     try:
         with state.engine.connect() as conn:
             conn.execute(text("SELECT 1"))

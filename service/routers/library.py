@@ -12,6 +12,7 @@ from schemas.api import AddClipsResponse, IndexInfo, RemoveClipsRequest, RemoveC
 from service import library_admin
 from service.deps import AdminKey, HolderDep, IngestKey, SearchKey, SettingsDep, StateDep
 from service.json_body import BoundedJSONRoute
+from service.paths import path_roots, public_path, public_text
 from service.routers.clips import ClipId, clip_out
 from service.routers.common import errors, files_body, read_uploads
 
@@ -37,6 +38,7 @@ async def add_clips(
     ] = None,
 ) -> AddClipsResponse:
     uploads = await read_uploads(request, settings)
+    roots = path_roots(settings)
 
     def work() -> AddClipsResponse:
         with state.ingest_lock:
@@ -48,12 +50,20 @@ async def add_clips(
                 tags=tag or (),
             )
         with state.holder.use() as index:
-            added = [clip_out(r) for r in index.bundle.records(report.added)]
+            added = [clip_out(r, roots=roots) for r in index.bundle.records(report.added)]
         body = report.as_dict()
         return AddClipsResponse(
             added=added,
-            duplicates=body["duplicates"],
-            skipped=body["skipped"],
+            duplicates=[
+                {**d, "file": public_path(d["file"], roots=roots)} for d in body["duplicates"]
+            ],
+            skipped=[
+                {
+                    "file": public_path(s["file"], roots=roots),
+                    "reason": public_text(s["reason"], path=s["file"], roots=roots),
+                }
+                for s in body["skipped"]
+            ],
             seconds=body["seconds"],
         )
 
@@ -93,7 +103,7 @@ def index_info(holder: Any) -> IndexInfo:
     with holder.use() as index:
         manifest = index.bundle.manifest
         return IndexInfo(
-            path=str(holder.index_dir),
+            path=holder.index_dir.name,
             clips=len(index),
             method=index.bundle.method,
             created=manifest.get("created"),

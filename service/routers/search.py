@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from pathlib import Path
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Query, Request
@@ -14,6 +16,7 @@ from service import search as search_service
 from service.deps import IndexDep, SearchKey, SettingsDep, StateDep
 from service.errors import BadRequestError, InvalidRequestError, UnsupportedMediaTypeError
 from service.json_body import BoundedJSONRoute
+from service.paths import path_roots
 from service.routers.common import errors, filter_params
 
 router = APIRouter(prefix="/v1", tags=["search"], route_class=BoundedJSONRoute)
@@ -90,6 +93,7 @@ async def search(
             method=method,
             filters=search_service.clip_filter(filters),
             limits=limits,
+            roots=path_roots(settings),
         )
     if content_type == "application/json":
         raw = search_service.parse_json(await request.body(), name="body")
@@ -109,6 +113,7 @@ async def search(
             method=body.method or method,
             filters=chosen_filters,
             limits=limits,
+            roots=path_roots(settings),
         )
     raise UnsupportedMediaTypeError(
         f"content type {content_type or '(none)'}: send multipart/form-data or application/json"
@@ -124,6 +129,7 @@ def _search_frames(
     method: str | None,
     filters: ClipFilterIn,
     limits: Any,
+    roots: Sequence[Path],
 ) -> dict[str, Any]:
     motion = search_service.motion_from_frames(records, fps=fps, limits=limits, name="body")
     return search_service.run_search(
@@ -133,6 +139,7 @@ def _search_frames(
         method=method,
         filters=search_service.clip_filter(filters),
         query={"name": "frames"},
+        roots=roots,
     )
 
 

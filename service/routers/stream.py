@@ -33,6 +33,7 @@ from service.errors import (
     status_of,
 )
 from service.json_body import MAX_JSON_DEPTH, BoundedJSONRoute, value_depth
+from service.paths import path_roots
 from service.state import AppState
 from service.stream import Message, SearchRequest, StreamSession
 
@@ -214,6 +215,7 @@ def _search(index: Any, request: SearchRequest, state: AppState) -> dict[str, An
         k=request.k,
         method=request.method,
         query={"name": "capture", "reason": request.reason},
+        roots=path_roots(state.settings),
     )
 
 

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from motion.formats.bvh import read_bvh
 from tests.support.servers import LiveServer
 
@@ -32,7 +30,7 @@ def test_one_clip_its_bvh_motion_and_filmstrip(live: LiveServer) -> None:
         missing = client.get("/v1/clips/987654")
     assert meta == clip
     assert bvh.status_code == 200 and bvh.text.startswith("HIERARCHY")
-    assert bvh.content == Path(clip["source_path"]).read_bytes()
+    assert bvh.content == (live.library / clip["source_path"]).read_bytes()  # shown by name
     parsed = read_bvh(bvh.content, name="x.bvh")
     assert parsed.n_frames == clip["frames"]
     assert len(motion["joints"]) == 20 and len(motion["frames"]) == (clip["frames"] + 1) // 2

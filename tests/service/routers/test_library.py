@@ -36,8 +36,8 @@ def test_added_clips_are_found_and_removed_ones_are_not(live: LiveServer, tmp_pa
         new_ids = [c["id"] for c in body["added"]]
         assert {c["label"] for c in body["added"]} == {"punch-new"}
         assert all(c["tags"] == ["uploaded"] for c in body["added"])
-        stored = Path(body["added"][0]["source_path"])
-        assert stored.is_file() and live.settings.data_dir in stored.parents
+        shown = body["added"][0]["source_path"]  # relative to the data folder
+        assert shown.startswith("library/") and (live.settings.data_dir / shown).is_file()
         info = client.get("/v1/index").json()
         assert info["clips"] == before + 2
 
