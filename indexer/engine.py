@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any
 
 import faiss
 import numpy as np
@@ -27,20 +27,12 @@ from numpy.typing import NDArray
 
 from indexer.band_dtw import SequenceStore
 from indexer.encoder import PyramidEncoder
+from indexer.methods import DEFAULT_METHOD, METHODS, Method
 from indexer.pyramid import Descriptor, DescriptorMatrix
 from indexer.sequences import SequenceEncoder
 from mocap_common.threads import single_thread_faiss
 from motion.normalise import NormalisedMotion
 
-Method = Literal["embed+band-dtw", "band-dtw", "stpm", "stpm+band-dtw", "bag-of-codes"]
-METHODS: tuple[Method, ...] = (
-    "embed+band-dtw",
-    "band-dtw",
-    "stpm",
-    "stpm+band-dtw",
-    "bag-of-codes",
-)
-DEFAULT_METHOD: Method = "embed+band-dtw"
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 _GATED = 1e6  # added to distances of clips whose durations differ by more than the gate

@@ -21,15 +21,9 @@ from indexer.band_dtw import SequenceStore
 from indexer.bundle import BundleWriter, IndexBundle, hash_file
 from indexer.catalog import ClipFilter, ClipRecord
 from indexer.encoder import PyramidEncoder
-from indexer.engine import (
-    DEFAULT_METHOD,
-    METHODS,
-    ClipCode,
-    Method,
-    RankingParams,
-    RetrievalModel,
-)
+from indexer.engine import ClipCode, RankingParams, RetrievalModel
 from indexer.errors import DuplicateClipError, QueryTooShortError, TooShortError
+from indexer.methods import DEFAULT_METHOD, METHODS, Method
 from indexer.pyramid import Descriptor, DescriptorMatrix
 from indexer.sequences import SequenceEncoder
 from mocap_common.progress import progress_bar

@@ -17,7 +17,7 @@ import numpy as np
 
 from indexer.dtw import dtw_distances
 from indexer.encoder import PyramidEncoder
-from indexer.engine import DEFAULT_METHOD, Method, Ranker, RankingParams, RetrievalModel
+from indexer.engine import Ranker, RankingParams, RetrievalModel
 from indexer.evaluation import (
     RetrievalReport,
     collect_scores,
@@ -27,6 +27,7 @@ from indexer.evaluation import (
     write_pr_png,
 )
 from indexer.library import LabelledLibrary
+from indexer.methods import DEFAULT_METHOD, Method
 from indexer.pyramid import Normalisation
 from indexer.sequences import SequenceEncoder, resample
 from mocap_common.progress import progress_bar

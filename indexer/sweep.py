@@ -19,10 +19,11 @@ from typing import Any
 import numpy as np
 
 from indexer.encoder import PyramidEncoder
-from indexer.engine import ClipCode, Method, Ranker, RankingParams
+from indexer.engine import ClipCode, Ranker, RankingParams
 from indexer.evaluation import collect_scores, evaluate
 from indexer.ksvd import KSVD
 from indexer.library import LabelledLibrary
+from indexer.methods import Method
 from indexer.pyramid import Normalisation
 from indexer.sequences import SequenceEncoder
 from mocap_common.progress import progress_bar

@@ -60,8 +60,8 @@ def retrieval(
     ] = True,
 ) -> None:
     """Leave-one-out retrieval over a labelled library, with baselines, as JSON."""
-    from indexer.engine import METHODS
     from indexer.library import load_labelled, parse_filters
+    from indexer.methods import METHODS
     from indexer.retrieval_eval import PRINTED_KEYS, EvalSettings, run_retrieval_eval
 
     if method not in METHODS:

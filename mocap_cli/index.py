@@ -102,8 +102,8 @@ def search(
 ) -> None:
     """The clips of the library that move most like QUERY."""
     from indexer.catalog import ClipFilter
-    from indexer.engine import METHODS
     from indexer.library_index import LibraryIndex, load_clip
+    from indexer.methods import METHODS
 
     if method not in METHODS:
         raise typer.BadParameter(f"unknown method {method!r}; known: {', '.join(METHODS)}")

@@ -4,6 +4,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+# Frame rates a motion may have, whatever declares it (a BVH frame time, a TRC DataRate, Kinect
+# timestamps, an API field). Below one frame a second nothing moves like a body; fast optical
+# systems record at 1-2 kHz. Outside, durations and resampling lose meaning (5e-324 fps is an
+# infinite duration).
+MIN_FPS = 1.0
+MAX_FPS = 2000.0
+
 
 @dataclass(frozen=True)
 class ReadLimits:

@@ -23,12 +23,16 @@ from numpy.typing import NDArray
 from motion import skeleton
 from motion.clip import FloatArray
 from motion.errors import NormalisationError
+from motion.limits import MAX_FPS, MIN_FPS
 from motion.mapping import CommonMotion
 from motion.units import CM_PER_UNIT, UpAxis, detect_units, detect_up_axis, unit_name
 
 Mode = Literal["frame", "clip"]
 MODES: tuple[Mode, ...] = ("frame", "clip")
 _DEGENERATE = 1e-6
+# Far beyond any capture volume in any unit (10⁹ mm is 1,000 km), and far below where squaring
+# a coordinate overflows: larger values are a broken file, refused before they turn into ∞.
+MAX_ABS_COORDINATE = 1e9
 
 
 @dataclass(frozen=True)
@@ -135,6 +139,17 @@ def _rotate_yaw(positions: FloatArray, yaw: FloatArray) -> FloatArray:
     c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
     x, y, z = positions[..., 0], positions[..., 1], positions[..., 2]
     return np.stack([c * x + s * z, y, -s * x + c * z], axis=-1)
+
+
+def _check_magnitude(positions: FloatArray) -> None:
+    with np.errstate(invalid="ignore"):
+        beyond = np.abs(positions) > MAX_ABS_COORDINATE
+    if beyond.any():
+        frame, joint, _axis = (int(i) for i in np.argwhere(beyond)[0])
+        raise NormalisationError(
+            f"{skeleton.JOINTS[joint]} in frame {frame + 1} lies beyond "
+            f"±{MAX_ABS_COORDINATE:.0e} units of the origin: not a capture"
+        )
 
 
 def _fill_missing(positions: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
@@ -266,6 +281,11 @@ def normalise(
         raise NormalisationError(f"unknown normalisation mode {mode!r} (use 'frame' or 'clip')")
     if motion.n_frames == 0:
         raise NormalisationError("the motion has no frames")
+    if not MIN_FPS <= motion.fps <= MAX_FPS:
+        raise NormalisationError(
+            f"frame rate {motion.fps:g} fps is outside {MIN_FPS:g}..{MAX_FPS:g} fps"
+        )
+    _check_magnitude(motion.positions)
     filled_pos, missing = _fill_missing(motion.positions)
     up = up_axis or detect_up_axis(filled_pos)
     y_up = filled_pos @ up.rotation.T

@@ -11,6 +11,8 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from indexer.methods import Method
+from motion.limits import MAX_FPS, MIN_FPS
 from schemas.kinect import KinectFrame
 
 Scope = Literal["search", "ingest", "jobs", "admin"]
@@ -135,7 +137,8 @@ class SearchResponse(BaseModel):
 class ClipFilterIn(BaseModel):
     """Metadata criteria; a clip must meet every one that is set."""
 
-    model_config = ConfigDict(extra="forbid")
+    # strict: JSON's false is no duration, nor "0.5" a number.
+    model_config = ConfigDict(extra="forbid", strict=True)
 
     label: Annotated[str | None, Field(max_length=200)] = None
     tags: Annotated[
@@ -151,23 +154,27 @@ class FramesSearchRequest(BaseModel):
 
     model_config = ConfigDict(
         extra="forbid",
+        strict=True,
         json_schema_extra={
             "examples": [
                 {
                     "fps": 30.0,
                     "k": 10,
                     "frames": [
-                        {"timestamp": 0.0, "joints": [[0.0, 1.0, 2.5]] * 20, "tracking": None}
+                        {"timestamp": t, "joints": [[0.0, 1.0, 2.5]] * 20, "tracking": None}
+                        for t in (0.0, 1 / 30)
                     ],
                 }
             ]
         },
     )
 
-    frames: list[KinectFrame] = Field(min_length=1, description="Kinect frames, in time order")
-    fps: Annotated[float | None, Field(gt=0, le=1000)] = None
+    frames: list[KinectFrame] = Field(
+        min_length=2, description="Kinect frames, in time order (a query compares frame pairs)"
+    )
+    fps: Annotated[float | None, Field(ge=MIN_FPS, le=MAX_FPS)] = None
     k: Annotated[int, Field(ge=1, le=1000)] = 20
-    method: str | None = None
+    method: Method | None = Field(None, description="Ranking method")
     filters: ClipFilterIn | None = None
 
 
@@ -202,7 +209,7 @@ class AddClipsResponse(BaseModel):
 
 
 class RemoveClipsRequest(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
 
     ids: list[Annotated[int, Field(ge=0)]] = Field(min_length=1, max_length=10_000)
 

@@ -16,6 +16,7 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.routing import Match
 
 from indexer.errors import (
     BundleError,
@@ -157,6 +158,26 @@ def status_of(exc: BaseException) -> tuple[int, str]:
     return status, InternalError.kind
 
 
+_METHODS = ("DELETE", "GET", "HEAD", "OPTIONS", "PATCH", "POST", "PUT")
+
+
+def allowed_methods(request: Request) -> list[str]:
+    """Every method some route of the app answers at this path.
+
+    Starlette fills ``Allow`` from the first route whose path matched, so a path served by
+    several routes (``GET`` here, ``POST`` there) would list only one of them. Each method is
+    tried against every route instead, through the routes' public ``matches``.
+    """
+    routes = request.app.router.routes
+    return [
+        method
+        for method in _METHODS
+        if any(
+            route.matches({**request.scope, "method": method})[0] is Match.FULL for route in routes
+        )
+    ]
+
+
 def install_error_handlers(app: FastAPI) -> None:
     """Render every error of the app as ``{"error", "detail"}``."""
 
@@ -184,7 +205,10 @@ def install_error_handlers(app: FastAPI) -> None:
         assert isinstance(exc, StarletteHTTPException)
         by_status = {404: NotFoundError, 405: MethodNotAllowedError, 400: BadRequestError}
         kind = by_status.get(exc.status_code, HTTPStatusError).kind
-        return _json(exc.status_code, kind, exc.detail, dict(exc.headers or {}))
+        headers = dict(exc.headers or {})
+        if exc.status_code == 405:
+            headers["Allow"] = ", ".join(allowed_methods(request))
+        return _json(exc.status_code, kind, exc.detail, headers)
 
     app.add_exception_handler(DomainError, domain_error)
     app.add_exception_handler(RequestValidationError, validation_error)

@@ -8,8 +8,8 @@ from pathlib import Path
 from typing import Any
 
 from indexer.catalog import ClipFilter
-from indexer.engine import DEFAULT_METHOD, METHODS, Method
 from indexer.library_index import Hit, LibraryIndex, load_clip
+from indexer.methods import DEFAULT_METHOD, METHODS, Method
 from mocap_common.settings import Settings
 from motion.clip import PointMotion
 from motion.errors import MotionFormatError

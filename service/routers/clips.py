@@ -15,6 +15,7 @@ from fastapi.responses import FileResponse
 from starlette.concurrency import run_in_threadpool
 
 from indexer.catalog import ClipRecord
+from indexer.methods import Method
 from motion.bvh_export import positions_to_bvh
 from motion.formats.bvh import format_bvh
 from motion.plot import plot_filmstrip
@@ -74,7 +75,9 @@ def list_clips(
     return ClipPage(items=items, total=total, offset=offset, limit=limit)
 
 
-@router.get("/{clip_id}", response_model=ClipOut, responses=errors(404, 503), summary="One clip")
+@router.get(
+    "/{clip_id:int}", response_model=ClipOut, responses=errors(404, 503), summary="One clip"
+)
 def get_clip(clip_id: ClipId, index: IndexDep, settings: SettingsDep, _key: SearchKey) -> ClipOut:
     return clip_out(index.bundle.clip(clip_id), roots=path_roots(settings))
 
@@ -87,7 +90,7 @@ def _source(record: ClipRecord) -> Path:
 
 
 @router.get(
-    "/{clip_id}/bvh",
+    "/{clip_id:int}/bvh",
     response_class=Response,
     responses={
         200: {"content": {"text/plain": {"schema": {"type": "string"}}}, "description": "BVH"},
@@ -108,7 +111,7 @@ def get_bvh(clip_id: ClipId, index: IndexDep, _key: SearchKey) -> Response:
 
 
 @router.get(
-    "/{clip_id}/motion",
+    "/{clip_id:int}/motion",
     response_model=MotionOut,
     responses=errors(404, 503),
     summary="The normalised 20-joint motion, for viewers",
@@ -148,7 +151,7 @@ def _filmstrip_png(source: str, content_hash: str, label: str, clip_id: int, pan
 
 
 @router.get(
-    "/{clip_id}/filmstrip.png",
+    "/{clip_id:int}/filmstrip.png",
     response_class=Response,
     responses={
         200: {"content": {"image/png": {"schema": {"type": "string", "format": "binary"}}}},
@@ -171,7 +174,7 @@ async def get_filmstrip(
 
 
 @router.get(
-    "/{clip_id}/similar",
+    "/{clip_id:int}/similar",
     response_model=SearchResponse,
     responses=errors(400, 404, 503),
     summary="Query by example: the clips most like this one",
@@ -183,7 +186,7 @@ def similar(
     _key: SearchKey,
     filters: Annotated[ClipFilterIn, Depends(filter_params)],
     k: Annotated[int, Query(ge=1, le=1000)] = 20,
-    method: Annotated[str | None, Query(max_length=40)] = None,
+    method: Annotated[Method | None, Query(description="Ranking method")] = None,
 ) -> dict[str, Any]:
     return search_service.search_similar(
         index=index,

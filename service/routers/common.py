@@ -67,6 +67,7 @@ def files_body(description: str) -> dict[str, Any]:
                         "properties": {
                             "files": {
                                 "type": "array",
+                                "minItems": 1,
                                 "items": {"type": "string", "format": "binary"},
                                 "description": description,
                             }

@@ -44,8 +44,9 @@ _BYTES = "application/octet-stream"
 
 router = APIRouter(prefix="/v1", tags=["jobs"], route_class=BoundedJSONRoute)
 JobId = Annotated[str, PathParam(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_-]+$")]
-KindName = Annotated[str, Field(min_length=1, max_length=64)]
-Kind = Annotated[str, PathParam(min_length=1, max_length=64, pattern=r"^[a-z0-9-]+$")]
+_KIND_PATTERN = r"^[a-z0-9-]+$"
+KindName = Annotated[str, Field(min_length=1, max_length=64, pattern=_KIND_PATTERN)]
+Kind = Annotated[str, PathParam(min_length=1, max_length=64, pattern=_KIND_PATTERN)]
 
 
 class JobSubmitted(BaseModel):
@@ -146,9 +147,7 @@ def jobs(
     state: StateDep,
     key: JobsKey,
     status: Annotated[list[JobStatus] | None, Query(max_length=6)] = None,
-    kind: Annotated[
-        list[Annotated[str, Field(min_length=1, max_length=64)]] | None, Query()
-    ] = None,
+    kind: Annotated[list[KindName] | None, Query(max_length=20)] = None,
     limit: Annotated[int, Query(ge=1, le=500)] = 50,
     cursor: Annotated[str | None, Query(max_length=200)] = None,
 ) -> JobList:

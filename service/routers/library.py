@@ -78,7 +78,7 @@ def _remove(state: Any, ids: list[int]) -> RemoveClipsResponse:
 
 
 @router.delete(
-    "/clips/{clip_id}",
+    "/clips/{clip_id:int}",
     response_model=RemoveClipsResponse,
     responses=errors(404, 503),
     summary="Remove a clip (scope ingest)",

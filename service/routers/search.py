@@ -11,6 +11,7 @@ from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import UploadFile
 
+from indexer.methods import Method
 from schemas.api import ClipFilterIn, FramesSearchRequest, SearchResponse
 from service import search as search_service
 from service.deps import IndexDep, SearchKey, SettingsDep, StateDep
@@ -76,7 +77,7 @@ async def search(
     _key: SearchKey,
     filters: Annotated[ClipFilterIn, Depends(filter_params)],
     k: Annotated[int, Query(ge=1, le=1000, description="Results to return")] = 20,
-    method: Annotated[str | None, Query(max_length=40, description="Ranking method")] = None,
+    method: Annotated[Method | None, Query(description="Ranking method")] = None,
 ) -> dict[str, Any]:
     limits = search_service.query_limits(settings)
     k = min(k, settings.max_k)
@@ -126,7 +127,7 @@ def _search_frames(
     records: list[dict[str, Any]],
     fps: float | None,
     k: int,
-    method: str | None,
+    method: Method | None,
     filters: ClipFilterIn,
     limits: Any,
     roots: Sequence[Path],

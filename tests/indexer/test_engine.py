@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from indexer.encoder import PyramidEncoder
-from indexer.engine import METHODS, Ranker, RankingParams, RetrievalModel
+from indexer.engine import Ranker, RankingParams, RetrievalModel
+from indexer.methods import METHODS
 from motion.pipeline import read_normalised
 from motion.sample_data import generate_library
 

@@ -9,7 +9,6 @@ import pytest
 
 from indexer.bundle import IndexBundle
 from indexer.catalog import ClipFilter
-from indexer.engine import METHODS
 from indexer.errors import CorruptBundleError, QueryTooShortError
 from indexer.library_index import (
     LibraryIndex,
@@ -19,6 +18,7 @@ from indexer.library_index import (
     read_labels,
     remove_from_index,
 )
+from indexer.methods import METHODS
 from motion.sample_data import generate_library
 
 

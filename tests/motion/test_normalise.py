@@ -162,6 +162,23 @@ def test_unusable_motions_are_errors() -> None:
         normalise(_common(_body(3)), mode="sideways")  # type: ignore[arg-type]
 
 
+@pytest.mark.parametrize("fps", [5e-324, 0.5, 2001.0])
+def test_frame_rates_outside_any_capture_are_refused(fps: float) -> None:
+    motion = _common(_body(4))
+    motion.fps = fps
+    with pytest.raises(NormalisationError, match="frame rate"):
+        normalise(motion)
+
+
+@pytest.mark.parametrize("value", [1e300, np.inf])
+def test_coordinates_beyond_any_capture_volume_are_refused(value: float) -> None:
+    body = _body(4)
+    body[2, 11, 1] = value
+    refused = pytest.raises(NormalisationError, match="HandRight in frame 3 lies beyond")
+    with np.errstate(all="raise"), refused:  # refused before any arithmetic overflows
+        normalise(_common(body))
+
+
 def test_width_weighted_facing_counts_the_wider_line_more() -> None:
     pose = np.zeros((1, skeleton.N_JOINTS, 3))
     i = skeleton.INDEX

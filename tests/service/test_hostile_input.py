@@ -179,4 +179,54 @@ def test_unknown_routes_and_methods_are_json(small: LiveServer) -> None:
         d = client.get("/v1/clips", params={"limit": 0})
     assert a.status_code == 404 and a.json()["error"] == "NotFound"
     assert b.status_code == 405 and b.json()["error"] == "MethodNotAllowed"
-    assert c.status_code == 422 and d.status_code == 422
+    # Clip ids are digits in the route itself, so /v1/clips/remove is never read as an id.
+    assert c.status_code == 404 and c.json()["error"] == "NotFound"
+    assert d.status_code == 422
+
+
+@pytest.mark.parametrize(
+    ("path", "allowed"),
+    [
+        ("/v1/clips", "GET, POST"),  # GET from one route, POST from another
+        ("/v1/jobs/0", "DELETE, GET, POST"),  # {job_id} and {kind} share the template
+        ("/v1/search", "POST"),
+        ("/v1/clips/remove", "POST"),
+        ("/v1/clips/7", "DELETE, GET"),
+    ],
+)
+def test_a_405_lists_every_method_the_path_answers(
+    small: LiveServer, path: str, allowed: str
+) -> None:
+    with small.client("search") as client:
+        response = client.request("OPTIONS", path)
+    assert response.status_code == 405 and response.json()["error"] == "MethodNotAllowed"
+    assert response.headers["allow"] == allowed
+
+
+def test_what_the_schema_refuses_the_server_refuses(
+    small: LiveServer,
+) -> None:
+    frame = {"timestamp": 0.0, "joints": [[0.1 * j, 1.0, 2.5] for j in range(20)]}
+    with small.client("search") as client:
+        one = client.post("/v1/search", json={"frames": [frame]})
+        method = client.post("/v1/search", json={"frames": [frame] * 2, "method": "nope"})
+        tiny_fps = client.post("/v1/search", json={"frames": [frame] * 2, "fps": 5e-324})
+        false = client.post(
+            "/v1/search", json={"frames": [frame] * 2, "filters": {"max_duration": False}}
+        )
+        documented = client.get("/openapi.json").json()["components"]["schemas"]
+    assert one.status_code == 422 and one.json()["error"] == "InvalidRequest"
+    assert method.status_code == 422 and method.json()["error"] == "InvalidRequest"
+    assert false.status_code == 422 and false.json()["error"] == "InvalidRequest"
+    assert tiny_fps.status_code == 422 and tiny_fps.json()["error"] == "InvalidRequest"
+    request = documented["FramesSearchRequest"]["properties"]
+    assert request["frames"]["minItems"] == 2
+    assert "stpm" in str(request["method"])
+
+
+def test_a_job_kind_filter_outside_the_kind_pattern_is_422(small: LiveServer) -> None:
+    with small.client("jobs") as client:
+        odd = client.get("/v1/jobs", params={"kind": "L\x00/é"})
+        fine = client.get("/v1/jobs", params={"kind": "sleep"})
+    assert odd.status_code == 422 and odd.json()["error"] == "InvalidRequest"
+    assert fine.status_code == 200

@@ -35,8 +35,8 @@ def test_search_with_filters_and_method(live: LiveServer) -> None:
     assert body["method"] == "stpm"
     assert body["results"] and {r["label"] for r in body["results"]} == {"run"}
     bad = _upload(live, live.library / "walk_01.bvh", method="nope")
-    assert bad.status_code == 400 and bad.json()["error"] == "BadRequest"
-    assert "embed+band-dtw" in bad.json()["detail"]
+    assert bad.status_code == 422 and bad.json()["error"] == "InvalidRequest"
+    assert "embed+band-dtw" in str(bad.json()["detail"])
 
 
 def test_search_by_kinect_frames_as_json(live: LiveServer) -> None:
