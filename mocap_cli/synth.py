@@ -57,6 +57,8 @@ def train_command(
     params = {"max_iter": max_iter, "n_inducing": inducing}
     with _bar("training") as update:
         fitted = train(clips=clips, model_out=model, seed=seed, progress=update, params=params)
+    for note in fitted.training_notes_:
+        err_console.print(f"warning: {note}")
     err_console.print(
         f"trained on {len(clips)} clips ({fitted.n_training_frames_} frames) in "
         f"{fitted.train_seconds_:.1f} s; wrote {model}"

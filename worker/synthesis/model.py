@@ -36,6 +36,7 @@ pace decays towards a walk (see docs/synthesis.md).
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -60,12 +61,14 @@ from worker.synthesis.representation import (
     compact_clip,
     expmap_matrix,
     fk_frame,
+    one_skeleton,
     represent,
     to_clip,
     yaw_matrix,
 )
 from worker.synthesis.slfm import SLFM
 
+log = logging.getLogger(__name__)
 MODEL_FORMAT = "mocap-synthesis-slfm"
 MODEL_VERSION = 2
 Progress = Callable[[str, float], None]
@@ -444,6 +447,9 @@ class MotionSynthesisModel(Estimator):
         """Structure, units, frame width, aligned starts and frame vectors of training clips."""
         clip_list = list(clips)
         label = list(names) if names is not None else [f"clip {i}" for i in range(len(clips))]
+        clip_list, self.training_notes_ = one_skeleton(clip_list, label)
+        for note in self.training_notes_:
+            log.warning("%s", note)
         s = build_structure(clip_list, label)
         width, units = _layout(s)
         data: list[FrameData] = [represent(c, s) for c in clip_list]

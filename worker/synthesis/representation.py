@@ -284,12 +284,60 @@ class Motion:
         return int(self.local.shape[0])
 
 
-def check_training_clips(clips: list[BvhClip], names: list[str]) -> None:
-    """Refuse fewer than two clips, short clips and clips on different skeletons."""
+SAME_SKELETON = 0.005
+"""Bones within this fraction of their own length (a short bone: of 1 % of the body's size) of the
+first clip's: one skeleton, as written to a file with a few decimals."""
+RETARGET_LIMIT = 0.05
+"""Every bone within this fraction of its own length: one actor's takes, retargeted to the first
+clip's lengths (calibrations of one body differ by a few per cent; two people's limbs by more)."""
+
+
+def _used_translations(clip: BvhClip) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """Each joint's translation as the motion uses it (mean over frames), and whether it moves.
+
+    A joint's position channels replace its offset, so a file's offset on such a joint says
+    nothing about the skeleton; a translation that changes over the clip is root motion.
+    """
+    t = local_translations(clip)
+    spread = (t.max(axis=0) - t.min(axis=0)).max(axis=1)
+    return t.mean(axis=0), spread > 1e-6 * max(1.0, float(np.abs(t).max()))
+
+
+def _retargeted(clip: BvhClip, first: BvhClip, bones: NDArray[np.bool_]) -> BvhClip:
+    """``clip`` with the first clip's offsets and, on ``bones``, its translations."""
+    wanted, _ = _used_translations(first)
+    values = clip.values.copy()
+    for j, (joint, cols) in enumerate(zip(clip.joints, clip.channel_slices(), strict=True)):
+        if not bones[j]:
+            continue
+        for axis, name in enumerate(POSITION_CHANNELS):
+            if name in joint.channels:
+                values[:, cols.start + joint.channels.index(name)] = wanted[j, axis]
+    joints = [
+        BvhJoint(
+            a.name, a.parent, b.offset.copy() if bones[k] else a.offset, a.channels, a.end_site
+        )
+        for k, (a, b) in enumerate(zip(clip.joints, first.joints, strict=True))
+    ]
+    return BvhClip(joints=joints, values=values, frame_time=clip.frame_time)
+
+
+def check_training_clips(clips: list[BvhClip], names: list[str]) -> list[str]:
+    """Refuse fewer than two clips, short clips and clips on different skeletons.
+
+    Skeleton identity is the topology, the channels, the frame time and the bone translations
+    the motion uses (offsets that position channels override, and translations that move, are
+    not compared). Returns, per clip whose bones differ from the first's by more than
+    ``SAME_SKELETON`` but at most ``RETARGET_LIMIT`` of their lengths, a note;
+    :func:`one_skeleton` retargets those clips.
+    """
     if len(clips) < 2:
         raise TooFewClipsError(f"need at least two training clips, got {len(clips)}")
     first = clips[0]
-    size = float(np.abs(np.stack([j.offset for j in first.joints])).sum()) or 1.0
+    first_t, first_moving = _used_translations(first)
+    lengths = np.linalg.norm(first_t, axis=1)
+    size = float(lengths[~first_moving].sum()) or 1.0
+    notes: list[str] = []
     for clip, name in zip(clips, names, strict=True):
         if clip.n_frames < MIN_FRAMES:
             raise ClipTooShortError(
@@ -304,12 +352,6 @@ def check_training_clips(clips: list[BvhClip], names: list[str]) -> None:
                 file=name,
             )
         for a, b in zip(clip.joints, first.joints, strict=True):
-            if np.abs(a.offset - b.offset).max() > 0.01 * size and a.parent >= 0:
-                raise SkeletonMismatchError(
-                    f"bone {a.name!r} has offset {np.round(a.offset, 3).tolist()}, "
-                    f"{names[0]} has {np.round(b.offset, 3).tolist()} (different skeletons)",
-                    file=name,
-                )
             if set(a.channels) != set(b.channels):
                 raise SkeletonMismatchError(
                     f"joint {a.name!r} has channels {a.channels}, {names[0]} has {b.channels}",
@@ -321,6 +363,43 @@ def check_training_clips(clips: list[BvhClip], names: list[str]) -> None:
                 f"{first.frame_time:g} s (resample first)",
                 file=name,
             )
+        t, moving = _used_translations(clip)
+        bones = ~(moving | first_moving) & np.array([j.parent >= 0 for j in clip.joints])
+        gap = np.linalg.norm(t - first_t, axis=1)
+        relative = np.where(bones, gap / np.maximum(lengths, 0.01 * size), 0.0)
+        worst = int(np.argmax(relative))
+        if relative[worst] <= SAME_SKELETON:
+            continue
+        if relative[worst] > RETARGET_LIMIT:
+            raise SkeletonMismatchError(
+                f"bone {clip.joints[worst].name!r} is {np.round(t[worst], 3).tolist()}, "
+                f"{names[0]} has {np.round(first_t[worst], 3).tolist()} (different skeletons: "
+                f"{relative[worst]:.0%} of its length, more than {RETARGET_LIMIT:.0%})",
+                file=name,
+            )
+        notes.append(
+            f"{name}: bones differ from {names[0]}'s by up to {relative[worst]:.1%} "
+            f"({clip.joints[worst].name}); retargeted to {names[0]}'s lengths"
+        )
+    return notes
+
+
+def one_skeleton(clips: list[BvhClip], names: list[str]) -> tuple[list[BvhClip], list[str]]:
+    """The training clips on the first clip's skeleton, and a note per clip that was retargeted.
+
+    Raises the errors of :func:`check_training_clips`.
+    """
+    notes = check_training_clips(clips, names)
+    if not notes:
+        return clips, notes
+    first = clips[0]
+    _, first_moving = _used_translations(first)
+    out = [first]
+    for clip in clips[1:]:
+        _, moving = _used_translations(clip)
+        bones = ~(moving | first_moving) & np.array([j.parent >= 0 for j in clip.joints])
+        out.append(_retargeted(clip, first, bones))
+    return out, notes
 
 
 def _source_joint(name: str, index: dict[str, int]) -> int:

@@ -92,3 +92,51 @@ def test_synthesis_job_writes_variants(
     # A broken example fails the job for good, naming the file.
     assert failed.status == JobStatus.failed
     assert failed.error is not None and "broken.bvh" in str(failed.error)
+
+
+@pytest.mark.data
+@pytest.mark.slow
+def test_synthesis_job_from_takes_with_mixed_pelvis_offsets(
+    tmp_path: Path, registry: TaskRegistry, sqlite_url: str, shared_data: Path
+) -> None:
+    """Issue 12: ten dataset-1 walks whose ``Hips`` offsets differ (position channels override
+    them) are one skeleton."""
+    import shutil
+
+    from motion.formats.bvh import read_bvh
+
+    takes = sorted((shared_data / "bandai-namco" / "dataset-1" / "data").glob("*_walk_*.bvh"))[:10]
+    offsets = {tuple(read_bvh(p).joints[1].offset.round(3)) for p in takes}
+    assert len(takes) == 10 and len(offsets) > 1, offsets  # the mix this test is about
+    data, index = tmp_path / "data", tmp_path / "index"
+    index.mkdir()
+    uploads = data / "uploads" / "walks"
+    uploads.mkdir(parents=True)
+    for take in takes:  # an upload, as a user's client would make it (a temporary folder)
+        shutil.copyfile(take, uploads / take.name)
+    engine = make_engine(sqlite_url)
+    handle = start_local_worker(
+        database_url=sqlite_url, data_dir=data, index_dir=index, poll_interval_s=0.1
+    )
+    try:
+        job = store.submit_job(
+            engine=engine,
+            kind="synthesis",
+            parameters={
+                "uploads": [f"walks/{p.name}" for p in takes],
+                "variants": 2,
+                "seconds": 2.0,
+                "seed": 1,
+            },
+            registry=registry,
+            enqueuer=handle,
+        ).job
+        done = wait_for(engine, job.id, timeout=900)
+    finally:
+        handle.stop()
+        engine.dispose()
+    assert done.status == JobStatus.succeeded, done.error
+    report = json.loads((data / "results" / job.id / "report.json").read_text())
+    assert report["notes"] == []  # same bone lengths: nothing was retargeted
+    variant = read_bvh(data / "results" / job.id / "variant_000.bvh")
+    assert variant.joint_names == read_bvh(takes[0]).joint_names

@@ -12,7 +12,7 @@ from sklearn.base import clone
 
 from motion.clip import BvhClip, BvhJoint
 from motion.formats.bvh import read_bvh, write_bvh
-from motion.kinematics import forward_kinematics
+from motion.kinematics import forward_kinematics, local_translations
 from worker.synthesis.errors import (
     ClipTooShortError,
     ModelFileError,
@@ -20,7 +20,7 @@ from worker.synthesis.errors import (
     TooFewClipsError,
 )
 from worker.synthesis.model import MotionSynthesisModel
-from worker.synthesis.representation import build_structure, represent
+from worker.synthesis.representation import build_structure, one_skeleton, represent
 
 FAST: dict[str, Any] = {"max_iter": 15, "max_opt_rows": 200, "n_inducing": 20, "exact_max": 60}
 
@@ -189,8 +189,56 @@ def test_bad_training_sets(walk_clips: list[BvhClip]) -> None:
     scaled = BvhClip(
         joints=longer, values=walk_clips[1].values, frame_time=walk_clips[1].frame_time
     )
-    with pytest.raises(SkeletonMismatchError, match="offset"):
+    with pytest.raises(SkeletonMismatchError, match="different skeletons: 50%"):
         MotionSynthesisModel(**FAST).fit([walk_clips[0], scaled], ["a.bvh", "b.bvh"])
+
+
+def _under_a_root(clip: BvhClip, pelvis_offset: np.ndarray) -> BvhClip:
+    """The clip below a still ``joint_Root`` (as Bandai-Namco writes it), its pelvis offset set."""
+    root = BvhJoint("joint_Root", -1, np.zeros(3), clip.joints[0].channels)
+    pelvis = clip.joints[0]
+    joints = [
+        root,
+        BvhJoint(pelvis.name, 0, pelvis_offset, pelvis.channels, pelvis.end_site),
+        *(
+            BvhJoint(j.name, j.parent + 1, j.offset, j.channels, j.end_site)
+            for j in clip.joints[1:]
+        ),
+    ]
+    still = np.zeros((clip.n_frames, len(root.channels)))
+    return BvhClip(
+        joints=joints, values=np.hstack([still, clip.values]), frame_time=clip.frame_time
+    )
+
+
+def test_an_offset_that_position_channels_override_is_not_the_skeleton(
+    walk_clips: list[BvhClip],
+) -> None:
+    a = _under_a_root(walk_clips[0], np.array([0.0, 93.9, -3.0]))
+    b = _under_a_root(walk_clips[1], np.array([0.8, 94.0, -452.2]))
+    clips, notes = one_skeleton([a, b], ["a.bvh", "b.bvh"])
+    assert notes == [] and clips[1] is b
+    assert MotionSynthesisModel(**FAST).fit([a, b]).training_notes_ == []
+
+
+def test_one_actors_slightly_longer_bones_are_retargeted_with_a_note(
+    walk_clips: list[BvhClip],
+) -> None:
+    a = walk_clips[0]
+    longer = [
+        BvhJoint(j.name, j.parent, j.offset * 1.03, j.channels, j.end_site)
+        for j in walk_clips[1].joints
+    ]
+    b = BvhClip(joints=longer, values=walk_clips[1].values, frame_time=a.frame_time)
+    clips, notes = one_skeleton([a, b], ["a.bvh", "b.bvh"])
+    assert len(notes) == 1 and "b.bvh" in notes[0] and "3.0%" in notes[0]
+    assert clips[0] is a
+    bones = slice(1, None)  # the root's translation is the motion's own
+    np.testing.assert_allclose(
+        local_translations(clips[1])[0, bones], local_translations(a)[0, bones], atol=1e-9
+    )
+    np.testing.assert_array_equal(clips[1].values, b.values)  # rotations and root motion kept
+    assert MotionSynthesisModel(**FAST).fit([a, b], ["a.bvh", "b.bvh"]).training_notes_ == notes
 
 
 def test_compact_export_keeps_the_motion(model: MotionSynthesisModel) -> None:

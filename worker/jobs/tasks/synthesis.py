@@ -62,18 +62,23 @@ def _library_sources(ctx: TaskContext, ids: list[int]) -> list[Path]:
 @REGISTRY.task("synthesis", parameters=SynthesisParameters, time_limit_s=1800, max_attempts=2)
 def synthesis(ctx: TaskContext, params: SynthesisParameters) -> dict[str, Any]:
     """Train on the examples and sample the variants."""
-    from worker.synthesis.api import acceptance_summary, synthesise
+    from worker.synthesis.api import acceptance_summary, sample_variants, train
 
     clips = _library_sources(ctx, params.clip_ids)
     clips += [resolve_upload(ctx, item) for item in params.uploads]
     try:
-        written = synthesise(
-            clips=clips,
+
+        def progress(stage: str, fraction: float) -> None:
+            ctx.progress(fraction, stage)
+
+        model = train(clips=clips, seed=params.seed, progress=progress)
+        written = sample_variants(
+            model=model,
             variants=params.variants,
             seconds=params.seconds,
             seed=params.seed,
             out_dir=ctx.output_dir,
-            progress=lambda stage, fraction: ctx.progress(fraction, stage),
+            progress=progress,
         )
     except MotionError as exc:
         raise PermanentTaskError(f"{exc.kind}: {exc}") from exc
@@ -82,6 +87,8 @@ def synthesis(ctx: TaskContext, params: SynthesisParameters) -> dict[str, Any]:
         "variants": [v.path.name for v in written],
         "seconds": params.seconds,
         "seed": params.seed,
+        # Takes of one actor whose bone lengths differ slightly were retargeted to the first's.
+        "notes": list(model.training_notes_),
         "acceptance": {
             **acceptance_summary(written),
             "per_variant": [
