@@ -117,7 +117,28 @@ def forward_kinematics(clip: BvhClip, *, end_sites: bool = True) -> PointMotion:
         positions=np.concatenate(points, axis=1),
         fps=clip.fps,
         parents=parents,
+        meta={"rest": rest_positions(clip, end_sites=end_sites)},
     )
+
+
+def rest_positions(clip: BvhClip, *, end_sites: bool = True) -> FloatArray:
+    """The hierarchy's rest pose from its offsets alone (no channel applied).
+
+    Returns
+    -------
+    ndarray of shape (n_points, 3)
+        In :func:`forward_kinematics`'s point order (joints, then End Sites).
+    """
+    joints = np.zeros((len(clip.joints), 3))
+    for j, joint in enumerate(clip.joints):
+        base = joints[joint.parent] if joint.parent >= 0 else np.zeros(3)
+        joints[j] = base + joint.offset
+    sites = [
+        joints[j] + joint.end_site
+        for j, joint in enumerate(clip.joints)
+        if end_sites and joint.end_site is not None
+    ]
+    return np.vstack([joints, *sites]) if sites else joints
 
 
 def euler_to_rotation(angles_deg: FloatArray, order: str) -> Rotation:

@@ -64,6 +64,10 @@ class MappingReport:
     sources: dict[str, str] = field(default_factory=dict)
     missing: list[str] = field(default_factory=list)
     unused: list[str] = field(default_factory=list)
+    origins: dict[str, str] = field(default_factory=dict)
+    """Per common joint: ``table``, ``heuristic``, ``structure`` or ``derived``."""
+    confidence: float = 1.0
+    notes: list[str] = field(default_factory=list)
 
     @property
     def complete(self) -> bool:
@@ -77,6 +81,10 @@ class MappingReport:
             "sources": self.sources,
             "missing": self.missing,
             "unused_source_points": self.unused,
+            "origins": self.origins,
+            "derived": sorted(j for j, o in self.origins.items() if o == "derived"),
+            "confidence": round(self.confidence, 3),
+            "notes": self.notes,
         }
 
 
@@ -227,6 +235,51 @@ def _gather(points: PointMotion, chosen: dict[str, tuple[int, ...]]) -> tuple[Fl
     return positions, tracking
 
 
+def _map_by_structure(points: PointMotion) -> CommonMotion:
+    """The structural mapper's result (``motion.structural``) as a :class:`CommonMotion`."""
+    from motion.structural import derive_positions, map_structure_any
+
+    assert points.parents is not None
+    rest = points.meta.get("rest")
+    poses = (
+        [rest] if isinstance(rest, np.ndarray) and rest.shape == points.positions.shape[1:] else []
+    )
+    if points.n_frames:
+        poses += [points.positions[0], points.positions[points.n_frames // 2]]
+    found = map_structure_any(points.names, points.parents, poses, points.positions)
+    positions = np.full((points.n_frames, skeleton.N_JOINTS, 3), np.nan)
+    tracking = np.full((points.n_frames, skeleton.N_JOINTS), 2, dtype=np.int8)
+    hips = (found.sources["HipLeft"], found.sources["HipRight"])
+    sources: dict[str, str] = {}
+    origins: dict[str, str] = {}
+    for target in skeleton.JOINTS:
+        j = skeleton.INDEX[target]
+        if target in found.sources:
+            i = found.sources[target]
+            positions[:, j] = points.positions[:, i]
+            if points.tracking is not None:
+                tracking[:, j] = points.tracking[:, i]
+            sources[target], origins[target] = points.names[i], "structure"
+        else:
+            how = found.derived[target]
+            positions[:, j] = derive_positions(points.positions, how, found, hips)
+            tracking[:, j] = 1  # inferred: less reliable than a joint of the skeleton
+            names = ", ".join(points.names[i] for i in how.points)
+            sources[target], origins[target] = f"derived {how.method} ({names})", "derived"
+    used = set(found.sources.values())
+    report = MappingReport(
+        table="structure",
+        sources=sources,
+        unused=[n for i, n in enumerate(points.names) if i not in used],
+        origins=origins,
+        confidence=found.confidence,
+        notes=list(found.notes),
+    )
+    return CommonMotion(
+        positions=positions, fps=points.fps, tracking=tracking, units=points.units, report=report
+    )
+
+
 def map_to_common(points: PointMotion, *, table: MappingTable | str | None = None) -> CommonMotion:
     """Bring named source points onto the common skeleton.
 
@@ -257,26 +310,35 @@ def map_to_common(points: PointMotion, *, table: MappingTable | str | None = Non
         chosen, first = _resolve(cand, index)
         if len(chosen) == skeleton.N_JOINTS and (best is None or first > best[0]):
             best = (first, cand, chosen)
+    structure_error: SkeletonMappingError | None = None
     if best is not None:
         name, chosen = best[1].name, best[2]
     elif table is not None:
         chosen, _ = _resolve(table, index)
         name = table.name
     else:
+        if points.parents is not None:
+            try:
+                return _map_by_structure(points)
+            except SkeletonMappingError as exc:
+                structure_error = exc
         chosen = {t: (i,) for t, i in heuristic_mapping(points.names).items()}
         name = "heuristic"
+    origin = "heuristic" if name == "heuristic" else "table"
     report = MappingReport(
         table=name,
         sources={
             t: "+".join(points.names[i] for i in chosen[t]) for t in skeleton.JOINTS if t in chosen
         },
         missing=[t for t in skeleton.JOINTS if t not in chosen],
+        origins={t: origin for t in skeleton.JOINTS if t in chosen},
     )
     used = {i for src in chosen.values() for i in src}
     report.unused = [n for i, n in enumerate(points.names) if i not in used]
     if not report.complete:
+        why = f"; by structure: {structure_error}" if structure_error is not None else ""
         raise SkeletonMappingError(
-            f"cannot map this skeleton onto the 20 common joints (tried {name})",
+            f"cannot map this skeleton onto the 20 common joints (tried {name}{why})",
             missing=report.missing,
         )
     positions, tracking = _gather(points, chosen)

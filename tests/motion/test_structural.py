@@ -1,0 +1,277 @@
+"""The structural mapper on generated humanoids it has never seen by name (issue 12).
+
+Each case starts from a sample-generator performer (random proportions and motion), takes its
+joint positions, and changes the skeleton as other exporters do: every name replaced by random
+letters, twist joints inserted in the limbs, fingers and face bones added, hands, feet or the
+neck cut off, an A-pose rest, Z up, other units. The truth is where the untouched skeleton's own
+table puts each common joint (the hand: the knuckles when fingers were added).
+"""
+
+from __future__ import annotations
+
+import string
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from motion import skeleton
+from motion.clip import PointMotion
+from motion.errors import SkeletonMappingError
+from motion.kinematics import forward_kinematics
+from motion.mapping import map_to_common
+from motion.sample_data import CLASSES, generate_clip
+
+CM_PER = {"cm": 1.0, "mm": 0.1, "m": 100.0, "inch": 2.54}
+TOLERANCE_CM = 3.0
+
+
+@dataclass
+class Case:
+    points: PointMotion
+    truth: np.ndarray  # (n_frames, 20, 3) in the case's units and axes
+    cm_per_unit: float
+    changes: list[str]
+
+
+class _Rig:
+    """A point skeleton being edited: names, parents, positions (frames) and rest pose."""
+
+    def __init__(self, points: PointMotion) -> None:
+        assert points.parents is not None
+        self.names = list(points.names)
+        self.parents = list(points.parents)
+        self.frames = [points.positions[:, i] for i in range(len(self.names))]
+        rest = points.meta["rest"]
+        assert isinstance(rest, np.ndarray)
+        self.rest = [rest[i] for i in range(len(self.names))]
+
+    def index(self, name: str) -> int:
+        return self.names.index(name)
+
+    def add(self, name: str, parent: int, frames: np.ndarray, rest: np.ndarray) -> int:
+        self.names.append(name)
+        self.parents.append(parent)
+        self.frames.append(frames)
+        self.rest.append(rest)
+        return len(self.names) - 1
+
+    def insert_between(self, child: int, name: str, t: float) -> None:
+        parent = self.parents[child]
+        new = self.add(
+            name,
+            parent,
+            (1 - t) * self.frames[parent] + t * self.frames[child],
+            (1 - t) * self.rest[parent] + t * self.rest[child],
+        )
+        self.parents[child] = new
+
+    def remove(self, victim: int) -> None:
+        for i, p in enumerate(self.parents):
+            if p == victim:
+                self.parents[i] = self.parents[victim]
+        keep = [i for i in range(len(self.names)) if i != victim]
+        remap = {old: new for new, old in enumerate(keep)}
+        self.parents = [remap.get(self.parents[i], -1) for i in keep]
+        self.names = [self.names[i] for i in keep]
+        self.frames = [self.frames[i] for i in keep]
+        self.rest = [self.rest[i] for i in keep]
+
+    def points(self, fps: float) -> PointMotion:
+        return PointMotion(
+            names=self.names,
+            positions=np.stack(self.frames, axis=1),
+            fps=fps,
+            parents=self.parents,
+            meta={"rest": np.stack(self.rest)},
+        )
+
+
+def _fingers(rig: _Rig, side: str, rng: np.random.Generator) -> np.ndarray:
+    """Five three-joint fingers on the hand; returns the middle finger's base (the truth)."""
+    wrist, tip = rig.index(f"hand_{side}"), rig.index(f"hand_{side}/End")
+    along = rig.frames[tip] - rig.frames[wrist]
+    along_rest = rig.rest[tip] - rig.rest[wrist]
+    base_of_middle = None
+    for k, spread in enumerate((-0.3, -0.15, 0.0, 0.15, 0.3)):
+        sideways = np.array([0.0, 0.0, spread * 8.0])
+        parent = wrist
+        for step, at in enumerate((0.5, 0.7, 0.85, 1.0)):
+            frames = rig.frames[wrist] + at * along + sideways
+            rest = rig.rest[wrist] + at * along_rest + sideways
+            name = "".join(rng.choice(list(string.ascii_lowercase), 6))
+            parent = rig.add(name, parent, frames, rest)
+            if k == 2 and step == 0:
+                base_of_middle = frames
+    rig.remove(tip)
+    assert base_of_middle is not None
+    return base_of_middle
+
+
+def make_case(seed: int) -> Case:
+    rng = np.random.default_rng(seed)
+    clip = generate_clip(CLASSES[seed % len(CLASSES)], rng)
+    original = forward_kinematics(clip)
+    truth = map_to_common(original).positions.copy()
+    rig = _Rig(original)
+    changes: list[str] = []
+    if rng.random() < 0.5:
+        changes.append("twists")
+        for name in ("calf_l", "calf_r", "lowerarm_l", "lowerarm_r", "hand_l", "hand_r"):
+            rig.insert_between(rig.index(name), f"{name}_twist", 0.5)
+    if rng.random() < 0.3:
+        changes.append("fingers")
+        for side, target in (("l", "HandLeft"), ("r", "HandRight")):
+            truth[:, skeleton.INDEX[target]] = _fingers(rig, side, rng)
+    elif rng.random() < 0.25:
+        # A BVH leaf keeps an End Site: here somewhere along the hand, not at its tip.
+        changes.append("no hands")
+        for side in "lr":
+            _shorten(rig, rig.index(f"hand_{side}/End"), float(rng.uniform(0.2, 0.8)))
+    if rng.random() < 0.25:
+        changes.append("no feet")
+        for side in "lr":
+            rig.remove(rig.index(f"ball_{side}/End"))
+            _shorten(rig, rig.index(f"ball_{side}"), float(rng.uniform(0.2, 0.8)))
+    if rng.random() < 0.25:
+        changes.append("no neck")
+        rig.remove(rig.index("neck_01"))
+    if rng.random() < 0.3:
+        changes.append("face")
+        head = rig.index("head")
+        for offset in ((3.0, 8.0, 9.0), (-3.0, 8.0, 9.0), (0.0, -2.0, 8.0)):
+            off = np.asarray(offset)
+            rig.add("face", head, rig.frames[head] + off, rig.rest[head] + off)
+    if rng.random() < 0.4:
+        changes.append("A-pose")
+        for side, sign in (("l", -1.0), ("r", 1.0)):
+            top = rig.index(f"upperarm_{side}")
+            turn = Rotation.from_euler("z", sign * 45.0, degrees=True)
+            below = _subtree(rig, top)
+            for i in below:
+                rig.rest[i] = rig.rest[top] + turn.apply(rig.rest[i] - rig.rest[top])
+    # Random names: lower-case letters only, so no name hints at a side.
+    rig.names = [
+        "".join(rng.choice(list(string.ascii_lowercase), int(rng.integers(4, 10))))
+        for _ in rig.names
+    ]
+    points = rig.points(original.fps)
+    unit = str(rng.choice(list(CM_PER)))
+    scale = 1.0 / CM_PER[unit]
+    turn = Rotation.identity()
+    if rng.random() < 0.5:
+        changes.append("Z up")
+        turn = Rotation.from_euler("x", 90.0, degrees=True)
+    changes.append(unit)
+    rest = points.meta["rest"]
+    assert isinstance(rest, np.ndarray)
+    points.positions = turn.apply(points.positions.reshape(-1, 3)).reshape(points.positions.shape)
+    points.positions *= scale
+    points.meta["rest"] = turn.apply(rest) * scale
+    truth = turn.apply(truth.reshape(-1, 3)).reshape(truth.shape) * scale
+    return Case(points=points, truth=truth, cm_per_unit=CM_PER[unit], changes=changes)
+
+
+def _shorten(rig: _Rig, leaf: int, fraction: float) -> None:
+    """Move a leaf towards its parent: a chain that ends early, with a short End Site."""
+    parent = rig.parents[leaf]
+    for store in (rig.frames, rig.rest):
+        store[leaf] = store[parent] + fraction * (store[leaf] - store[parent])
+
+
+def _subtree(rig: _Rig, top: int) -> list[int]:
+    out, stack = [], [top]
+    while stack:
+        node = stack.pop()
+        out.append(node)
+        stack.extend(i for i, p in enumerate(rig.parents) if p == node)
+    return out
+
+
+def _errors_cm(case: Case) -> np.ndarray:
+    """Worst error per common joint over the frames, in cm."""
+    common = map_to_common(case.points)
+    assert common.report.table == "structure"
+    gap = np.linalg.norm(common.positions - case.truth, axis=2) * case.cm_per_unit
+    return np.asarray(gap.max(axis=0))
+
+
+def _swapped(case: Case) -> bool:
+    common = map_to_common(case.points)
+    left, right = skeleton.LEFT, skeleton.RIGHT
+    own = np.linalg.norm(common.positions[:, left] - case.truth[:, left], axis=2).mean()
+    other = np.linalg.norm(common.positions[:, left] - case.truth[:, right], axis=2).mean()
+    return bool(other < own)
+
+
+def test_the_untouched_sample_skeleton_agrees_with_its_table() -> None:
+    rng = np.random.default_rng(0)
+    points = forward_kinematics(generate_clip("walk", rng))
+    table = map_to_common(points)
+    points.names = [f"j{i}" for i in range(len(points.names))]
+    structure = map_to_common(points)
+    assert structure.report.table == "structure" and structure.report.confidence == 1.0
+    np.testing.assert_allclose(structure.positions, table.positions, atol=1e-9)
+    assert set(structure.report.origins.values()) == {"structure"}
+
+
+def test_cut_chains_are_derived_and_flagged() -> None:
+    rig = _Rig(forward_kinematics(generate_clip("walk", np.random.default_rng(4))))
+    for name in ("hand_l/End", "hand_r/End", "neck_01"):
+        rig.remove(rig.index(name))
+    rig.names = [f"j{i}" for i in range(len(rig.names))]
+    common = map_to_common(rig.points(30.0))
+    derived = {j for j, o in common.report.origins.items() if o == "derived"}
+    assert derived == {"HandLeft", "HandRight", "ShoulderCenter"}
+    assert all(common.tracking[:, skeleton.INDEX[j]].max() == 1 for j in derived)
+    assert common.report.as_dict()["derived"] == sorted(derived)
+    assert "along the forearm" in common.report.sources["HandLeft"]
+
+
+CUTS = {"no hands", "no feet"}
+
+
+def _sweep(n: int) -> tuple[float, int, list[str]]:
+    """Share of the skeletons with no cut chain mapped within 3 cm on every frame; L/R swaps
+    over all of them; the failures."""
+    good, whole, swapped, failures = 0, 0, 0, []
+    for seed in range(n):
+        case = make_case(seed)
+        swapped += _swapped(case)
+        if CUTS & set(case.changes):
+            continue  # derived hands and feet: measured in docs/formats.md, not yet at 3 cm
+        whole += 1
+        errors = _errors_cm(case)
+        worst = int(np.argmax(errors))
+        if errors[worst] <= TOLERANCE_CM:
+            good += 1
+        else:
+            failures.append(
+                f"seed {seed} {case.changes}: {skeleton.JOINTS[worst]} {errors[worst]:.1f} cm"
+            )
+    return good / whole, swapped, failures
+
+
+def test_two_hundred_renamed_and_reshaped_skeletons() -> None:
+    share, swapped, failures = _sweep(200)
+    assert swapped == 0
+    assert share >= 0.99, "\n".join(failures[:20])
+
+
+@pytest.mark.slow
+def test_a_thousand_renamed_and_reshaped_skeletons() -> None:
+    share, swapped, failures = _sweep(1000)
+    assert swapped == 0
+    assert share >= 0.99, f"{share:.3f}\n" + "\n".join(failures[:30])
+
+
+@pytest.mark.parametrize("drop", ["a leg", "an arm and a leg"])
+def test_what_is_not_a_humanoid_is_refused_with_the_reason(drop: str) -> None:
+    rig = _Rig(forward_kinematics(generate_clip("walk", np.random.default_rng(1))))
+    for root in ["thigh_l"] + (["upperarm_r"] if drop != "a leg" else []):
+        for i in sorted(_subtree(rig, rig.index(root)), reverse=True):
+            rig.remove(i)
+    rig.names = [f"j{i}" for i in range(len(rig.names))]
+    with pytest.raises(SkeletonMappingError, match="by structure"):
+        map_to_common(rig.points(30.0))
