@@ -83,3 +83,15 @@ def server(
         say=lambda text: err_console.print(f"[dim]{text}[/dim]"),
     )
     sys.stdout.write(json.dumps(result, indent=2) + "\n")
+
+
+@bench_app.command("mapping")
+def mapping(
+    as_json: JsonOnlyOption = True,
+    repeats: Annotated[int, typer.Option(help="Timed runs; medians are reported")] = 50,
+) -> None:
+    """The structural mapper on a 173-point rig against the name table on the sample skeleton."""
+    from motion.bench import bench_mapping
+
+    result = bench_mapping(repeats=repeats)
+    sys.stdout.write(json.dumps(result, indent=2 if as_json else None) + "\n")

@@ -264,7 +264,10 @@ def _map_by_structure(points: PointMotion) -> CommonMotion:
             how = found.derived[target]
             positions[:, j] = derive_positions(points.positions, how, found, hips)
             tracking[:, j] = 1  # inferred: less reliable than a joint of the skeleton
-            names = ", ".join(points.names[i] for i in how.points)
+            used_points = how.toward if how.toward is not None else how.points
+            names = (" → " if how.toward is not None else ", ").join(
+                points.names[i] for i in used_points
+            )
             sources[target], origins[target] = f"derived {how.method} ({names})", "derived"
     used = set(found.sources.values())
     report = MappingReport(

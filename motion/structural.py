@@ -43,6 +43,9 @@ THIGH_OVER_SHANK = 1.05
 UPPER_OVER_FOREARM = 1.2
 HAND_OVER_FOREARM = 0.7
 """Wrist to hand tip over elbow to wrist (anthropometric tables: about 0.11 H over 0.15 H)."""
+SHORT_END = 0.9
+"""A hand or foot shorter than this fraction of the expected one ends early: the joint is derived
+along it at the expected length rather than taken where the chain stops."""
 ANKLE_TO_BALL = 0.175
 """Ankle to the ball of the foot over hip to ankle (anthropometric: about 0.08 H over 0.45 H)."""
 NECK_BASE_ALONG_CHEST_TO_HEAD = 0.65
@@ -121,13 +124,13 @@ class _Tree:
         self.order = self._preorder()
         if len(self.order) != self.n:
             raise SkeletonMappingError("the hierarchy has a cycle")
-        self.bone = np.zeros(self.n)
-        for i, p in enumerate(parents):
-            if p >= 0:
-                self.bone[i] = float(np.linalg.norm(pose[i] - pose[p]))
+        up = np.asarray([max(p, 0) for p in parents])
+        self.bone = np.linalg.norm(pose - pose[up], axis=1)
+        self.bone[self.root] = 0.0
         self.depth = np.zeros(self.n, dtype=np.int64)
         for i in self.order[1:]:
             self.depth[i] = self.depth[parents[i]] + 1
+        self.passive = np.zeros(self.n, dtype=bool)  # see mark_twists
         self.reach = np.zeros(self.n)  # longest path length from the node down to a leaf
         self.heavy = np.full(self.n, -1, dtype=np.int64)
         for i in reversed(self.order):
@@ -135,6 +138,41 @@ class _Tree:
                 r = self.reach[c] + self.bone[c]
                 if r > self.reach[i] or self.heavy[i] < 0:
                     self.reach[i], self.heavy[i] = r, c
+
+    def mark_twists(self, frames: FloatArray, size: float) -> None:
+        """Flag joints that stay on the line between their parent and only child in every
+        frame: twist (roll) bones, which carry no bend, never an elbow, knee or wrist.
+
+        Parameters
+        ----------
+        frames : ndarray of shape (n_frames, n_points, 3)
+        """
+        if frames.shape[0] < 2:
+            return
+        # The child must continue the chain: a joint before its End Site is an end, not a twist.
+        nodes = [
+            i
+            for i in range(self.n)
+            if self.parents[i] >= 0
+            and len(self.children[i]) == 1
+            and self.children[self.children[i][0]]
+            and self.bone[i] > _TINY * size
+            and self.bone[self.children[i][0]] > _TINY * size
+        ]
+        if not nodes:
+            return
+        idx = np.asarray(nodes)
+        kids = np.asarray([self.children[i][0] for i in nodes])
+        ups = np.asarray([self.parents[i] for i in nodes])
+        a, b, c = frames[:, ups], frames[:, idx], frames[:, kids]
+        line = c - a
+        length2 = np.einsum("fkd,fkd->fk", line, line)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            t = np.einsum("fkd,fkd->fk", b - a, line) / length2
+            off = np.linalg.norm(b - a - t[..., None] * line, axis=2)
+        ok = np.all(length2 > (_TINY * size) ** 2, axis=0) & np.all(np.isfinite(off), axis=0)
+        straight = ok & (np.where(np.isfinite(off), off, np.inf).max(axis=0) <= 0.002 * size)
+        self.passive[idx[straight]] = True
 
     def _preorder(self) -> list[int]:
         out, stack = [], [self.root]
@@ -196,23 +234,31 @@ def _unit(v: FloatArray) -> FloatArray:
     return v / n if n > 0 else v
 
 
+Skip = list[bool] | None
+
+
 def _cumulative(tree: _Tree, nodes: list[int]) -> FloatArray:
     return np.cumsum([0.0] + [tree.bone[n] for n in nodes[1:]])
 
 
-def _middle(cum: FloatArray, top: int, end: int) -> int | None:
-    """Index in ``(top, end)`` nearest to the halfway path length, or None."""
-    if end - top < 2:
+def _middle(cum: FloatArray, top: int, end: int, skip: Skip = None) -> int | None:
+    """Index in ``(top, end)`` nearest to the halfway path length (not a skipped one), or None."""
+    inner = [k for k in range(top + 1, end) if skip is None or not skip[k]]
+    if not inner:
         return None
     half = 0.5 * (cum[top] + cum[end])
-    return top + 1 + int(np.argmin(np.abs(cum[top + 1 : end] - half)))
+    return min(inner, key=lambda k: abs(cum[k] - half))
 
 
-def _limb(cum: FloatArray, end: int, ratio: float, first: int = 0) -> tuple[int, int, float]:
+def _limb(
+    cum: FloatArray, end: int, ratio: float, first: int = 0, skip: Skip = None
+) -> tuple[int, int, float]:
     """(top, middle, score) for the limb ending at index ``end``; lower score is better."""
     best: tuple[int, int, float] | None = None
     for top in range(first, end - 1):
-        mid = _middle(cum, top, end)
+        if skip is not None and skip[top]:
+            continue
+        mid = _middle(cum, top, end, skip)
         if mid is None:
             continue
         upper, lower = cum[mid] - cum[top], cum[end] - cum[mid]
@@ -250,7 +296,11 @@ def _leg(tree: _Tree, pelvis: int, end: int, up: FloatArray, size: float) -> _Le
             break
     if ankle is None:
         raise SkeletonMappingError("a leg has no long vertical bone (no shin)")
-    top, mid, score = _limb(cum, ankle, THIGH_OVER_SHANK, first=1)
+    skip = [bool(tree.passive[n]) for n in nodes]
+    try:
+        top, mid, score = _limb(cum, ankle, THIGH_OVER_SHANK, first=1, skip=skip)
+    except SkeletonMappingError:
+        top, mid, score = _limb(cum, ankle, THIGH_OVER_SHANK, first=1)
     foot = next(
         (k for k in range(ankle + 1, len(nodes)) if cum[k] - cum[ankle] > _TINY * size), None
     )
@@ -286,9 +336,12 @@ def _arm(tree: _Tree, chest: int, end: int, size: float) -> _Arm:
     nodes = [chest, *tree.path_down(chest, end)]
     cum = _cumulative(tree, nodes)
     options: list[_Arm] = []
+    skip = [bool(tree.passive[n]) for n in nodes]
     for w in range(3, len(nodes)):
+        if skip[w]:
+            continue
         try:
-            top, mid, score = _limb(cum, w, UPPER_OVER_FOREARM, first=1)
+            top, mid, score = _limb(cum, w, UPPER_OVER_FOREARM, first=1, skip=skip)
         except SkeletonMappingError:
             continue
         forearm = cum[w] - cum[mid]
@@ -416,6 +469,8 @@ def map_structure(
     size = float(np.linalg.norm(np.ptp(pose[ends], axis=0)))
     if size <= 0:
         raise SkeletonMappingError("the reference pose is a single point")
+    if frames is not None:
+        tree.mark_twists(frames, size)
     notes: list[str] = []
     confidence = 1.0
     if len(paths) > 5 and paths[5][0] > 0.8 * paths[4][0]:
@@ -494,7 +549,7 @@ def map_structure(
     for leg, s in zip(legs, ("Left", "Right"), strict=True):
         sources[f"Hip{s}"], sources[f"Knee{s}"], sources[f"Ankle{s}"] = leg.hip, leg.knee, leg.ankle
         ahead = leg.foot is not None and float((pose[leg.foot] - pose[leg.ankle]) @ forward) > 0
-        if leg.foot is not None and ahead and leg.tail >= 0.5 * ANKLE_TO_BALL * leg.length:
+        if leg.foot is not None and ahead and leg.tail >= SHORT_END * ANKLE_TO_BALL * leg.length:
             sources[f"Foot{s}"] = leg.foot
         elif leg.tip is not None and ahead and leg.tail > _TINY * size:
             derived[f"Foot{s}"] = Derivation(
@@ -515,7 +570,7 @@ def map_structure(
             arm.wrist,
         )
         hand_length = HAND_OVER_FOREARM * arm.forearm
-        if arm.hand is not None and arm.tail >= 0.5 * hand_length:
+        if arm.hand is not None and arm.tail >= SHORT_END * hand_length:
             sources[f"Hand{s}"] = arm.hand
         elif arm.tip is not None and arm.tail > _TINY * size:
             derived[f"Hand{s}"] = Derivation(

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from motion import skeleton
@@ -229,19 +231,12 @@ def test_cut_chains_are_derived_and_flagged() -> None:
     assert "along the forearm" in common.report.sources["HandLeft"]
 
 
-CUTS = {"no hands", "no feet"}
-
-
 def _sweep(n: int) -> tuple[float, int, list[str]]:
-    """Share of the skeletons with no cut chain mapped within 3 cm on every frame; L/R swaps
-    over all of them; the failures."""
-    good, whole, swapped, failures = 0, 0, 0, []
+    """Share of the skeletons mapped within 3 cm on every frame, L/R swaps, the failures."""
+    good, swapped, failures = 0, 0, []
     for seed in range(n):
         case = make_case(seed)
         swapped += _swapped(case)
-        if CUTS & set(case.changes):
-            continue  # derived hands and feet: measured in docs/formats.md, not yet at 3 cm
-        whole += 1
         errors = _errors_cm(case)
         worst = int(np.argmax(errors))
         if errors[worst] <= TOLERANCE_CM:
@@ -250,7 +245,7 @@ def _sweep(n: int) -> tuple[float, int, list[str]]:
             failures.append(
                 f"seed {seed} {case.changes}: {skeleton.JOINTS[worst]} {errors[worst]:.1f} cm"
             )
-    return good / whole, swapped, failures
+    return good / n, swapped, failures
 
 
 def test_two_hundred_renamed_and_reshaped_skeletons() -> None:
@@ -275,3 +270,48 @@ def test_what_is_not_a_humanoid_is_refused_with_the_reason(drop: str) -> None:
     rig.names = [f"j{i}" for i in range(len(rig.names))]
     with pytest.raises(SkeletonMappingError, match="by structure"):
         map_to_common(rig.points(30.0))
+
+
+@st.composite
+def _random_skeletons(draw: st.DrawFn) -> PointMotion:
+    n = draw(st.integers(1, 40))
+    parents = [-1] + [draw(st.integers(0, i - 1)) for i in range(1, n)]
+    frames = draw(st.integers(1, 4))
+    coordinate = st.floats(-1e4, 1e4, allow_nan=False) | st.sampled_from([0.0, 1.0, np.nan])
+    values = draw(st.lists(coordinate, min_size=frames * n * 3, max_size=frames * n * 3))
+    positions = np.asarray(values, dtype=np.float64).reshape(frames, n, 3)
+    rest = positions[0] if draw(st.booleans()) else np.zeros((n, 3))
+    return PointMotion(
+        names=[f"p{i}" for i in range(n)],
+        positions=positions,
+        fps=30.0,
+        parents=parents,
+        meta={"rest": rest},
+    )
+
+
+@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(points=_random_skeletons())
+def test_any_hierarchy_maps_completely_or_fails_with_a_mapping_error(points: PointMotion) -> None:
+    try:
+        common = map_to_common(points)
+    except SkeletonMappingError:
+        return
+    assert common.report.complete and common.positions.shape == (points.n_frames, 20, 3)
+
+
+@settings(max_examples=150, deadline=None)
+@given(seed=st.integers(0, 10_000), drop=st.integers(0, 26), extra=st.integers(0, 26))
+def test_mangled_humanoids_map_or_fail_with_a_mapping_error(
+    seed: int, drop: int, extra: int
+) -> None:
+    rig = _Rig(forward_kinematics(generate_clip("walk", np.random.default_rng(seed))))
+    rig.remove(drop % len(rig.names))
+    host = extra % len(rig.names)
+    rig.add("prop", host, rig.frames[host] + 50.0, rig.rest[host] + 50.0)
+    rig.names = [f"j{i}" for i in range(len(rig.names))]
+    try:
+        common = map_to_common(rig.points(30.0))
+    except SkeletonMappingError:
+        return
+    assert common.report.complete and np.isfinite(common.positions).all()
