@@ -244,8 +244,8 @@ def _map_by_structure(points: PointMotion) -> CommonMotion:
     poses = (
         [rest] if isinstance(rest, np.ndarray) and rest.shape == points.positions.shape[1:] else []
     )
-    if points.n_frames:
-        poses += [points.positions[0], points.positions[points.n_frames // 2]]
+    # Frames spread over the clip: a run or a dance may not stand upright in the first one.
+    poses += [points.positions[f] for f in np.linspace(0, points.n_frames - 1, 8).astype(int)]
     found = map_structure_any(points.names, points.parents, poses, points.positions)
     positions = np.full((points.n_frames, skeleton.N_JOINTS, 3), np.nan)
     tracking = np.full((points.n_frames, skeleton.N_JOINTS), 2, dtype=np.int8)

@@ -30,6 +30,7 @@ not step 3's up/forward check; a single chain or a hand rig fails step 1) is ref
 
 from __future__ import annotations
 
+import itertools
 import math
 import re
 from dataclasses import dataclass, field
@@ -54,6 +55,9 @@ has no joint there."""
 SPINE_ALONG_PELVIS_TO_CHEST = 0.27
 VERTICAL = 0.7
 """|cos| with the up axis above which a bone counts as vertical."""
+UPRIGHT = 0.85
+"""cos of the largest angle (32°) between the trunk and the feet-to-head line of a standing body;
+a quadruped's level spine and forward head stay below it."""
 _TINY = 0.01
 """Bones shorter than this fraction of the body's size are treated as zero-length."""
 
@@ -287,16 +291,23 @@ class _Leg:
 def _leg(tree: _Tree, pelvis: int, end: int, up: FloatArray, size: float) -> _Leg:
     nodes = [pelvis, *tree.path_down(pelvis, end)]
     cum = _cumulative(tree, nodes)
+    skip = [bool(tree.passive[n]) for n in nodes]
+    # Thigh and shin are the leg's two longest segments (twist joints merged into them), in any
+    # pose: the ankle ends the lower one. Without two, the last long vertical bone is the shin.
+    joints = [k for k in range(len(nodes)) if not skip[k]]
+    segments = sorted(((cum[b] - cum[a], b) for a, b in itertools.pairwise(joints)), reverse=True)
     ankle = None
+    if len(segments) >= 3 and segments[1][0] > 0.1 * size:
+        ankle = max(segments[0][1], segments[1][1])
     for k in range(len(nodes) - 1, 0, -1):
+        if ankle is not None:
+            break
         bone = tree.pose[nodes[k]] - tree.pose[nodes[k - 1]]
         length = float(np.linalg.norm(bone))
         if length > 0.1 * size and abs(float(_unit(bone) @ up)) >= VERTICAL:
             ankle = k
-            break
     if ankle is None:
         raise SkeletonMappingError("a leg has no long vertical bone (no shin)")
-    skip = [bool(tree.passive[n]) for n in nodes]
     try:
         top, mid, score = _limb(cum, ankle, THIGH_OVER_SHANK, first=1, skip=skip)
     except SkeletonMappingError:
@@ -365,8 +376,11 @@ def _arm(tree: _Tree, chest: int, end: int, size: float) -> _Arm:
     return min(options, key=lambda a: a.score)
 
 
-_LEFT = re.compile(r"(^|[^a-z])l([^a-z]|$)|left|^l(?=[A-Z])", re.IGNORECASE)
-_RIGHT = re.compile(r"(^|[^a-z])r([^a-z]|$)|right|^r(?=[A-Z])", re.IGNORECASE)
+# A side letter standing alone (``L_Arm``, ``arm.l``), the word, or a lower-case prefix before a
+# capital (``lShldr``, Daz-style); case-sensitive for the last, or every name starting with "l"
+# would vote left.
+_LEFT = (re.compile(r"(^|[^a-z])l([^a-z]|$)|left", re.IGNORECASE), re.compile(r"^l(?=[A-Z])"))
+_RIGHT = (re.compile(r"(^|[^a-z])r([^a-z]|$)|right", re.IGNORECASE), re.compile(r"^r(?=[A-Z])"))
 
 
 def _name_side(names: list[str], nodes: list[int]) -> int:
@@ -374,7 +388,7 @@ def _name_side(names: list[str], nodes: list[int]) -> int:
     vote = 0
     for n in nodes:
         name = names[n].split(":")[-1]
-        vote += bool(_LEFT.search(name)) - bool(_RIGHT.search(name))
+        vote += any(p.search(name) for p in _LEFT) - any(p.search(name) for p in _RIGHT)
     return int(np.sign(vote))
 
 
@@ -412,11 +426,11 @@ def map_structure_any(
     """:func:`map_structure` on the first pose that gives a confident mapping.
 
     A rest pose is not always upright (some exporters keep every rotation in the channels), so
-    the caller passes the rest pose and a few frames; the first confident result wins, else the
-    most confident one, else the first pose's error is raised.
+    the caller passes the rest pose and a few frames; the first confident result wins. An
+    unsure mapping (confidence below 0.5) is never returned: the error says why it was unsure.
     """
     first_error: SkeletonMappingError | None = None
-    best: StructuralMapping | None = None
+    unsure: StructuralMapping | None = None
     for pose in poses:
         if not (np.all(np.isfinite(pose)) and float(np.ptp(pose, axis=0).max()) > 0):
             continue
@@ -427,10 +441,9 @@ def map_structure_any(
             continue
         if mapping.confidence >= 0.5:
             return mapping
-        if best is None or mapping.confidence > best.confidence:
-            best = mapping
-    if best is not None:
-        return best
+        unsure = unsure or mapping
+    if unsure is not None:
+        raise SkeletonMappingError("unsure in every pose tried: " + "; ".join(unsure.notes))
     raise first_error or SkeletonMappingError("no pose to read the skeleton's structure from")
 
 
@@ -505,6 +518,13 @@ def map_structure(
     head_end = next(e for e in upper if e not in (hand_a, hand_b))
 
     up = _unit(pose[head_end] - 0.5 * (pose[feet[0]] + pose[feet[1]]))
+    upright = float(_unit(pose[chest] - pose[pelvis]) @ up)
+    if upright < UPRIGHT:
+        raise SkeletonMappingError(
+            f"the trunk (pelvis to chest) leans {math.degrees(math.acos(max(-1.0, upright))):.0f}° "
+            "from the feet-to-head line in the reference pose: not an upright body (a quadruped, "
+            "or a lying pose)"
+        )
     legs = [_leg(tree, pelvis, f, up, size) for f in feet]
     forward = np.zeros(3)
     for leg, f in zip(legs, feet, strict=True):
@@ -524,18 +544,19 @@ def map_structure(
         notes.append("front told from the knees' bend (the feet give no direction)")
     forward = _unit(forward)
     left = np.cross(up, forward)
-    centre = pose[pelvis]
 
     def side(node: int) -> float:
-        return float((pose[node] - centre) @ left)
+        return float(pose[node] @ left)
 
     legs.sort(key=lambda g: -side(g.hip))  # left first
     arms = [_arm(tree, chest, e, size) for e in (hand_a, hand_b)]
-    arms.sort(key=lambda a: -side(a.elbow))
-    for tops, what in (([g.hip for g in legs], "legs"), ([a.elbow for a in arms], "arms")):
-        if not side(tops[0]) > 0 > side(tops[1]):
+    arms.sort(key=lambda a: -side(a.shoulder))
+    for tops, what in (([g.hip for g in legs], "hips"), ([a.shoulder for a in arms], "shoulders")):
+        # The line between the two should run left-right, not front-back.
+        across = _unit(pose[tops[0]] - pose[tops[1]])
+        if float(across @ left) < 0.5:
             confidence = min(confidence, 0.3)
-            notes.append(f"both {what} are on one side of the body")
+            notes.append(f"the {what} are not side by side: left and right are unsure")
     left_nodes = [legs[0].hip, legs[0].knee, arms[0].shoulder, arms[0].elbow]
     right_nodes = [legs[1].hip, legs[1].knee, arms[1].shoulder, arms[1].elbow]
     if _name_side(names, left_nodes) < 0 < _name_side(names, right_nodes):
@@ -549,7 +570,11 @@ def map_structure(
     for leg, s in zip(legs, ("Left", "Right"), strict=True):
         sources[f"Hip{s}"], sources[f"Knee{s}"], sources[f"Ankle{s}"] = leg.hip, leg.knee, leg.ankle
         ahead = leg.foot is not None and float((pose[leg.foot] - pose[leg.ankle]) @ forward) > 0
-        if leg.foot is not None and ahead and leg.tail >= SHORT_END * ANKLE_TO_BALL * leg.length:
+        # A foot joint that the chain goes on from (a ball with its toe) is a whole foot, however
+        # short; a lone End Site shorter than expected is a foot cut off.
+        whole = leg.foot is not None and bool(tree.children[leg.foot])
+        long_enough = leg.tail >= SHORT_END * ANKLE_TO_BALL * leg.length
+        if leg.foot is not None and (whole or (ahead and long_enough)):
             sources[f"Foot{s}"] = leg.foot
         elif leg.tip is not None and ahead and leg.tail > _TINY * size:
             derived[f"Foot{s}"] = Derivation(

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import string
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pytest
@@ -24,6 +25,7 @@ from motion.errors import SkeletonMappingError
 from motion.kinematics import forward_kinematics
 from motion.mapping import map_to_common
 from motion.sample_data import CLASSES, generate_clip
+from motion.structural import map_structure, map_structure_any
 
 CM_PER = {"cm": 1.0, "mm": 0.1, "m": 100.0, "inch": 2.54}
 TOLERANCE_CM = 3.0
@@ -315,3 +317,71 @@ def test_mangled_humanoids_map_or_fail_with_a_mapping_error(
     except SkeletonMappingError:
         return
     assert common.report.complete and np.isfinite(common.positions).all()
+
+
+def _points(chains: dict[str, tuple[str | None, tuple[float, float, float]]]) -> PointMotion:
+    """A point skeleton from ``name: (parent, position)``, two still frames."""
+    names = list(chains)
+    parents = [names.index(p) if p is not None else -1 for p, _ in chains.values()]
+    pose = np.array([xyz for _, xyz in chains.values()], dtype=np.float64)
+    return PointMotion(
+        names=names,
+        positions=np.stack([pose, pose]),
+        fps=30.0,
+        parents=parents,
+        meta={"rest": pose},
+    )
+
+
+def _leg(prefix: str, top: str, x: float, z: float, y: float) -> dict[str, Any]:
+    return {
+        f"{prefix}hip": (top, (x, y, z)),
+        f"{prefix}knee": (f"{prefix}hip", (x, y / 2, z + 2)),
+        f"{prefix}ankle": (f"{prefix}knee", (x, 4.0, z)),
+        f"{prefix}toe": (f"{prefix}ankle", (x, 0.0, z + 8)),
+    }
+
+
+def test_a_quadruped_is_refused_because_its_trunk_lies_flat() -> None:
+    dog: dict[str, Any] = {
+        "pelvis": (None, (0.0, 60.0, 0.0)),
+        "chest": ("pelvis", (0.0, 60.0, 60.0)),
+        "neck": ("chest", (0.0, 75.0, 75.0)),
+        "head": ("neck", (0.0, 80.0, 95.0)),
+        "tail": ("pelvis", (0.0, 62.0, -30.0)),
+    }
+    for prefix, top, x, z in (("hl", "pelvis", 10, 0), ("hr", "pelvis", -10, 0)):
+        dog |= _leg(prefix, top, x, z, 55.0)
+    for prefix, top, x, z in (("fl", "chest", 10, 60), ("fr", "chest", -10, 60)):
+        dog |= _leg(prefix, top, x, z, 55.0)
+    with pytest.raises(SkeletonMappingError, match="not an upright body"):
+        map_to_common(_points(dog))
+
+
+def test_a_single_chain_and_a_hand_are_refused_with_the_reason() -> None:
+    chain = _points({f"j{i}": (f"j{i - 1}" if i else None, (0.0, 10.0 * i, 0.0)) for i in range(8)})
+    with pytest.raises(SkeletonMappingError, match=r"five extremities.*1 end"):
+        map_to_common(chain)
+    hand: dict[str, Any] = {"wrist": (None, (0.0, 0.0, 0.0))}
+    for f in range(5):
+        hand |= {
+            f"f{f}a": ("wrist", (f - 2.0, 8.0, 0.0)),
+            f"f{f}b": (f"f{f}a", (f - 2.0, 11.0, 0.0)),
+            f"f{f}c": (f"f{f}b", (f - 2.0, 13.0, 0.0)),
+        }
+    with pytest.raises(SkeletonMappingError, match="by structure: no chest"):
+        map_to_common(_points(hand))
+
+
+def test_names_that_contradict_the_geometry_make_the_mapping_unsure() -> None:
+    points = forward_kinematics(generate_clip("walk", np.random.default_rng(2)))
+    assert points.parents is not None
+    swapped = [n.replace("_l", "_X").replace("_r", "_l").replace("_X", "_r") for n in points.names]
+    rest = points.meta["rest"]
+    assert isinstance(rest, np.ndarray)
+    found = map_structure(points.names, points.parents, rest, points.positions)
+    assert found.confidence == 1.0 and found.notes == []
+    mirrored = map_structure(swapped, points.parents, rest, points.positions)
+    assert mirrored.confidence < 0.5 and "left-handed" in mirrored.notes[-1]
+    with pytest.raises(SkeletonMappingError, match="unsure in every pose"):
+        map_structure_any(swapped, points.parents, [rest], points.positions)
