@@ -102,9 +102,12 @@ def read_labels(csv_path: Path, label_column: str) -> dict[Path, str]:
         return {(csv_path.parent / row["file"]).resolve(): row[label_column] for row in reader}
 
 
-def load_clip(path: Path) -> Loaded:
-    """Read, map and normalise (clip mode) one file; domain errors propagate."""
-    common = read_common(path)
+def load_clip(path: Path, *, skeleton: Path | None = None) -> Loaded:
+    """Read, map and normalise (clip mode) one file; domain errors propagate.
+
+    ``skeleton``: the ASF file of an AMC motion (by default the ``.asf`` found beside it).
+    """
+    common = read_common(path, skeleton=skeleton)
     motion = normalise(common, mode="clip")
     return Loaded(
         path=path,

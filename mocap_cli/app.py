@@ -13,7 +13,14 @@ import typer
 from rich.table import Table
 
 from mocap_cli.bench import bench_app
-from mocap_cli.common import DomainErrorGroup, JsonOption, console, err_console, print_error
+from mocap_cli.common import (
+    DomainErrorGroup,
+    JsonOption,
+    SkeletonOption,
+    console,
+    err_console,
+    print_error,
+)
 from mocap_cli.correction import bench_correction, correct, correction_app, eval_correction
 from mocap_cli.evaluate import eval_app
 from mocap_cli.index import index_app
@@ -57,19 +64,23 @@ def sample_data(
     )
 
 
-def describe(path: Path) -> dict[str, Any]:
-    """What ``mocap info`` reports for one file (also its ``--json`` output)."""
+def describe(path: Path, *, skeleton: Path | None = None) -> dict[str, Any]:
+    """What ``mocap info`` reports for one file (also its ``--json`` output).
+
+    ``skeleton``: the ASF file of an AMC motion (by default the one found beside it).
+    """
     from motion.clip import BvhClip
     from motion.formats import detect_format, read_motion
     from motion.mapping import map_to_common
     from motion.normalise import normalise
     from motion.pipeline import to_points
 
-    motion = read_motion(path)
+    fmt = detect_format(path)
+    motion = read_motion(path, fmt=fmt, skeleton=skeleton)
     points = to_points(motion)
     info: dict[str, Any] = {
         "file": str(path),
-        "format": detect_format(path),
+        "format": fmt,
         "joints": len(motion.joints) if isinstance(motion, BvhClip) else len(points.names),
         "frames": points.n_frames,
         "fps": round(points.fps, 4),
@@ -77,6 +88,8 @@ def describe(path: Path) -> dict[str, Any]:
     }
     if isinstance(motion, BvhClip):
         info["channels"] = int(motion.values.shape[1])
+    if "skeleton_file" in points.meta:
+        info["skeleton_file"] = str(points.meta["skeleton_file"])
     common = map_to_common(points)
     normalised = normalise(common, mode="frame")
     info.update(
@@ -91,16 +104,20 @@ def describe(path: Path) -> dict[str, Any]:
 
 def info(
     paths: Annotated[list[Path], typer.Argument(help="Motion files or folders of them")],
+    skeleton: SkeletonOption = None,
     as_json: JsonOption = False,
 ) -> None:
-    """Format, joints, frames, fps, units and up axis found, and the skeleton mapping."""
+    """Format, joints, frames, fps, units and up axis found, and the skeleton mapping.
+
+    AMC files are read with the ASF skeleton beside them, or with --skeleton.
+    """
     from motion.formats import motion_files
 
     reports: list[dict[str, Any]] = []
     failures = 0
     for path in motion_files(paths):
         try:
-            reports.append(describe(path))
+            reports.append(describe(path, skeleton=skeleton))
         except MotionError as exc:
             failures += 1
             reports.append({"file": str(path), "error": exc.kind, "detail": str(exc)})
@@ -124,6 +141,7 @@ def _print_one(report: dict[str, Any]) -> None:
     table = Table(show_header=False, title=report["file"])
     for key in (
         "format",
+        "skeleton_file",
         "joints",
         "channels",
         "frames",
@@ -136,9 +154,16 @@ def _print_one(report: dict[str, Any]) -> None:
         if key in report:
             table.add_row(key, str(report[key]))
     mapping = report["mapping"]
-    table.add_row("mapping", f"{mapping['table']}: {mapping['mapped']}/{mapping['of']} joints")
+    table.add_row(
+        "mapping",
+        f"{mapping['table']}: {mapping['mapped']}/{mapping['of']} joints, "
+        f"confidence {mapping['confidence']:.2f}",
+    )
     for target, source in mapping["sources"].items():
-        table.add_row(f"  {target}", source)
+        origin = mapping["origins"].get(target, "")
+        table.add_row(f"  {target}", f"{source} · {origin}" if origin else source)
+    for note in mapping["notes"]:
+        table.add_row("note", note)
     if mapping["unused_source_points"]:
         table.add_row("unused", ", ".join(mapping["unused_source_points"]))
     console.print(table)
@@ -169,6 +194,7 @@ def convert(
     path: Annotated[Path, typer.Argument(help="Input motion file")],
     out: Annotated[Path, typer.Argument(help="Output file")],
     to: Annotated[ConvertTarget, typer.Option("--to", help="Output format")],
+    skeleton: SkeletonOption = None,
 ) -> None:
     """Convert a motion to BVH (common 20-joint skeleton) or Kinect JSON lines."""
     from motion.bvh_export import positions_to_bvh
@@ -181,7 +207,7 @@ def convert(
     from motion.pipeline import to_points
     from motion.skeleton import JOINTS
 
-    motion = read_motion(path)
+    motion = read_motion(path, skeleton=skeleton)
     if to is ConvertTarget.bvh and isinstance(motion, BvhClip):
         write_bvh(motion, out)
     else:
@@ -211,12 +237,13 @@ def plot(
     out: Annotated[Path, typer.Option("--out", help="PNG to write")],
     panels: Annotated[int, typer.Option(min=1, max=32)] = 8,
     mode: Annotated[NormMode, typer.Option(help="Normalisation mode")] = NormMode.clip,
+    skeleton: SkeletonOption = None,
 ) -> None:
     """A filmstrip of stick figures of the normalised 20-joint skeleton."""
     from motion.pipeline import read_normalised
     from motion.plot import plot_filmstrip
 
-    normalised = read_normalised(path, mode=mode.value)
+    normalised = read_normalised(path, mode=mode.value, skeleton=skeleton)
     # Keep the root's height so that jumps and squats show; travel is removed per panel.
     lifted = normalised.positions.copy()
     lifted[..., 1] += normalised.root_trajectory[:, None, 1]

@@ -47,6 +47,13 @@ FullJsonOption = Annotated[bool, typer.Option("--json", help="Print the full JSO
 JsonOnlyOption = Annotated[bool, typer.Option("--json", help="Print JSON (the only output)")]
 
 IndexOption = Annotated[Path, typer.Option("--index", help="The index bundle directory")]
+SkeletonOption = Annotated[
+    Path | None,
+    typer.Option(
+        "--skeleton",
+        help="ASF skeleton of the AMC files (default: the .asf beside each; others ignore it)",
+    ),
+]
 MotionSourcesArgument = Annotated[list[Path], typer.Argument(help="Motion files or folders")]
 IndexLabelsOption = Annotated[Path | None, typer.Option(help="CSV with 'file' and a label column")]
 IndexLabelColumnOption = Annotated[str, typer.Option(help="The label column of --labels")]

@@ -17,6 +17,7 @@ from mocap_cli.common import (
     IndexTagsOption,
     JsonOption,
     MotionSourcesArgument,
+    SkeletonOption,
     console,
 )
 
@@ -90,7 +91,7 @@ def info(index: IndexOption) -> None:
 
 
 def search(
-    query: Annotated[Path, typer.Argument(help="A BVH, TRC or Kinect recording")],
+    query: Annotated[Path, typer.Argument(help="A BVH, TRC, AMC or Kinect recording")],
     index: IndexOption,
     k: Annotated[int, typer.Option("-k", min=1, max=1000, help="Results")] = 20,
     method: Annotated[str, typer.Option(help="Ranking method")] = "embed+band-dtw",
@@ -98,9 +99,10 @@ def search(
     tag: Annotated[list[str] | None, typer.Option(help="Only clips with these tags")] = None,
     min_duration: Annotated[float | None, typer.Option(help="Seconds")] = None,
     max_duration: Annotated[float | None, typer.Option(help="Seconds")] = None,
+    skeleton: SkeletonOption = None,
     as_json: JsonOption = False,
 ) -> None:
-    """The clips of the library that move most like QUERY."""
+    """The clips of the library that move most like QUERY (an AMC with its ASF skeleton)."""
     from indexer.catalog import ClipFilter
     from indexer.library_index import LibraryIndex, load_clip
     from indexer.methods import METHODS
@@ -114,7 +116,7 @@ def search(
         )
     with LibraryIndex(index) as library:
         hits, timings = library.search(
-            load_clip(query).motion,
+            load_clip(query, skeleton=skeleton).motion,
             k=k,
             method=method,
             filters=filters,

@@ -6,6 +6,7 @@ from pathlib import Path
 
 from motion.clip import BvhClip, PointMotion
 from motion.formats import Source, read_motion
+from motion.formats.asf_amc import AsfSkeleton
 from motion.kinematics import forward_kinematics
 from motion.limits import DEFAULT_LIMITS, ReadLimits
 from motion.mapping import CommonMotion, MappingTable, map_to_common
@@ -24,9 +25,13 @@ def read_common(
     fmt: str | None = None,
     table: MappingTable | str | None = None,
     limits: ReadLimits = DEFAULT_LIMITS,
+    skeleton: Source | AsfSkeleton | None = None,
 ) -> CommonMotion:
-    """Read any supported file and map it onto the common skeleton."""
-    motion = read_motion(source, name=name, fmt=fmt, limits=limits)
+    """Read any supported file and map it onto the common skeleton.
+
+    ``skeleton`` is the ASF file of an AMC motion (see :func:`motion.formats.read_motion`).
+    """
+    motion = read_motion(source, name=name, fmt=fmt, limits=limits, skeleton=skeleton)
     return map_to_common(to_points(motion), table=table)
 
 
@@ -39,7 +44,8 @@ def read_normalised(
     table: MappingTable | str | None = None,
     units: str | None = None,
     limits: ReadLimits = DEFAULT_LIMITS,
+    skeleton: Source | AsfSkeleton | None = None,
 ) -> NormalisedMotion:
     """Read, map and normalise in one step (see :func:`motion.normalise.normalise`)."""
-    common = read_common(source, name=name, fmt=fmt, table=table, limits=limits)
+    common = read_common(source, name=name, fmt=fmt, table=table, limits=limits, skeleton=skeleton)
     return normalise(common, mode=mode, units=units)

@@ -13,6 +13,8 @@ from indexer.methods import DEFAULT_METHOD, METHODS, Method
 from mocap_common.settings import Settings
 from motion.clip import PointMotion
 from motion.errors import MotionFormatError
+from motion.formats import detect_format
+from motion.formats.asf_amc import AsfSkeleton, read_asf
 from motion.formats.kinect_jsonl import frames_from_records
 from motion.limits import ReadLimits
 from motion.mapping import map_to_common
@@ -61,12 +63,46 @@ def parse_json(body: bytes, *, name: str) -> Any:
         raise MotionFormatError(f"not valid JSON: {exc}", file=name) from exc
 
 
-def motion_from_upload(data: bytes, *, filename: str, limits: ReadLimits) -> NormalisedMotion:
-    """Read, map and normalise an uploaded BVH, TRC or Kinect file."""
+NamedBytes = tuple[bytes, str]
+"""An uploaded part: its data and its file name."""
+
+
+def upload_skeleton(
+    data: bytes, *, filename: str, skeleton: NamedBytes | None, limits: ReadLimits
+) -> tuple[str, AsfSkeleton | None]:
+    """The upload's format and, for an AMC motion, its ASF skeleton read from ``skeleton``.
+
+    Raises
+    ------
+    MotionFormatError
+        An AMC upload without a skeleton part (naming the part it needs), or an unreadable one.
+    """
+    fmt = detect_format(data, name=filename)
+    if fmt != "asf-amc":
+        return fmt, None
+    if skeleton is None:
+        raise MotionFormatError(
+            "an AMC motion needs its ASF skeleton: send the .asf file as a second multipart part "
+            "named 'skeleton'",
+            file=filename,
+        )
+    asf_data, asf_name = skeleton
+    return fmt, read_asf(asf_data, name=asf_name, limits=limits)
+
+
+def motion_from_upload(
+    data: bytes, *, filename: str, limits: ReadLimits, skeleton: NamedBytes | None = None
+) -> tuple[NormalisedMotion, AsfSkeleton | None]:
+    """Read, map and normalise an uploaded BVH, TRC, Kinect or AMC file.
+
+    ``skeleton``: the uploaded ASF part of an AMC file (ignored for the other formats). Returns
+    the motion and the skeleton it was read with (None but for AMC).
+    """
     if len(data) > limits.max_bytes:
         raise BadRequestError(f"{filename}: larger than {limits.max_bytes} bytes")
-    common = read_common(data, name=filename, limits=limits)
-    return normalise(common, mode="clip")
+    fmt, asf = upload_skeleton(data, filename=filename, skeleton=skeleton, limits=limits)
+    common = read_common(data, name=filename, fmt=fmt, limits=limits, skeleton=asf)
+    return normalise(common, mode="clip"), asf
 
 
 def motion_from_frames(
@@ -127,17 +163,21 @@ def search_upload(
     filters: ClipFilter | None,
     limits: ReadLimits,
     roots: Sequence[Path] = (),
+    skeleton: NamedBytes | None = None,
 ) -> dict[str, Any]:
     start = time.perf_counter()
-    motion = motion_from_upload(data, filename=filename, limits=limits)
+    motion, asf = motion_from_upload(data, filename=filename, limits=limits, skeleton=skeleton)
     read_ms = (time.perf_counter() - start) * 1e3
+    query: dict[str, Any] = {"name": filename, "bytes": len(data)}
+    if asf is not None:
+        query["skeleton"] = asf.file
     return run_search(
         index=index,
         motion=motion,
         k=k,
         method=method,
         filters=filters,
-        query={"name": filename, "bytes": len(data)},
+        query=query,
         read_ms=read_ms,
         roots=roots,
     )

@@ -1,7 +1,9 @@
 """Readers and writers of motion files, and :func:`read_motion`, which picks the reader.
 
 Formats: ``"bvh"`` (:mod:`.bvh`), ``"trc"`` (:mod:`.trc`), ``"kinect-jsonl"``
-(:mod:`.kinect_jsonl`) and ``"msr-action3d"`` (:mod:`.msr_action3d`).
+(:mod:`.kinect_jsonl`), ``"msr-action3d"`` (:mod:`.msr_action3d`) and ``"asf-amc"``
+(:mod:`.asf_amc`: an ``.amc`` motion read with its ``.asf`` skeleton, which is found beside a
+path or given as ``skeleton=``; an ``.asf`` alone is not a motion).
 
 The format is taken from the extension of ``name`` or of the path when it is a known one;
 otherwise (bytes without a name, an unknown extension, or ``.txt``, which says little) the
@@ -17,6 +19,7 @@ from pathlib import Path
 from motion.clip import BvhClip, PointMotion
 from motion.errors import MotionFormatError
 from motion.formats._text import Source
+from motion.formats.asf_amc import AMC_KEYWORDS, ASF_KEYWORDS, AsfSkeleton, read_asf_amc
 from motion.formats.bvh import read_bvh
 from motion.formats.kinect_jsonl import read_kinect_jsonl
 from motion.formats.msr_action3d import read_msr_action3d
@@ -30,6 +33,7 @@ READERS: dict[str, Reader] = {
     "trc": read_trc,
     "kinect-jsonl": read_kinect_jsonl,
     "msr-action3d": read_msr_action3d,
+    "asf-amc": read_asf_amc,
 }
 FORMATS: tuple[str, ...] = tuple(READERS)
 
@@ -38,6 +42,7 @@ EXTENSIONS: dict[str, str] = {
     ".trc": "trc",
     ".jsonl": "kinect-jsonl",
     ".ndjson": "kinect-jsonl",
+    ".amc": "asf-amc",
 }
 # ``.txt`` is not in EXTENSIONS because detection sniffs such files before trusting the suffix.
 _SUFFIX_FORMATS: dict[str, str] = {**EXTENSIONS, ".txt": "msr-action3d"}
@@ -129,10 +134,12 @@ def sniff_format(text: str) -> str | None:
         The first lines of the file (a partial last line is ignored).
     """
     lines = (line.strip() for line in text.replace("\r", "\n").split("\n"))
-    # BVH exporters may open with comment lines; no other format starts with one.
+    # BVH exporters may open with comment lines, AMC files (CMU's "#!OML:ASF ...") too.
     first = next((line for line in lines if line and not line.startswith(("#", "//"))), "")
     if first.upper().startswith("HIERARCHY"):
         return "bvh"
+    if first and first.split()[0].lower() in AMC_KEYWORDS:
+        return "asf-amc"
     if first.startswith(("PathFileType", "Frame#")):
         return "trc"
     if first.startswith("{"):
@@ -167,15 +174,31 @@ def detect_format(source: Source, *, name: str | None = None) -> str:
     suffix = Path(display).suffix.lower()
     if suffix in EXTENSIONS:
         return EXTENSIONS[suffix]
-    sniffed = sniff_format(_head(source, display))
+    head = _head(source, display)
+    sniffed = sniff_format(head)
     if sniffed is not None:
         return sniffed
     if suffix == ".txt":
         return "msr-action3d"
+    if _is_asf(head):
+        raise MotionFormatError(
+            "an ASF skeleton, not a motion: read the AMC files that use it (it is found beside "
+            "them, or given as their skeleton)",
+            file=display,
+        )
     raise MotionFormatError(
-        "unknown motion format (expected BVH, TRC, Kinect JSON lines or MSR Action3D)",
+        "unknown motion format (expected BVH, TRC, AMC, Kinect JSON lines or MSR Action3D)",
         file=display,
     )
+
+
+def _is_asf(text: str) -> bool:
+    """Whether the first line that is not a comment is an ASF keyword (``:version`` ...)."""
+    for line in text.replace("\r", "\n").split("\n"):
+        tokens = line.split("#", 1)[0].split()
+        if tokens:
+            return tokens[0].lower() in ASF_KEYWORDS
+    return False
 
 
 def read_motion(
@@ -184,6 +207,7 @@ def read_motion(
     name: str | None = None,
     fmt: str | None = None,
     limits: ReadLimits = DEFAULT_LIMITS,
+    skeleton: Source | AsfSkeleton | None = None,
 ) -> BvhClip | PointMotion:
     """Read a motion file of any supported format.
 
@@ -195,6 +219,9 @@ def read_motion(
     fmt : str, optional
         One of :data:`FORMATS`, to skip detection.
     limits : ReadLimits
+    skeleton : path, bytes or AsfSkeleton, optional
+        The ASF skeleton of an AMC motion (needed for bytes; a path's is found beside it).
+        Passed to the ASF/AMC reader only, ignored for other formats.
 
     Returns
     -------
@@ -214,4 +241,6 @@ def read_motion(
             f"unknown format {fmt!r}, expected one of {', '.join(FORMATS)}",
             file=_display_name(source, name),
         )
+    if fmt == "asf-amc":
+        return reader(source, name=name, limits=limits, skeleton=skeleton)
     return reader(source, name=name, limits=limits)

@@ -34,8 +34,16 @@ SEARCH_BODY: dict[str, Any] = {
                         "file": {
                             "type": "string",
                             "format": "binary",
-                            "description": "A BVH, TRC or Kinect JSON-lines file",
-                        }
+                            "description": "A BVH, TRC, Kinect JSON-lines or AMC file",
+                        },
+                        "skeleton": {
+                            "type": "string",
+                            "format": "binary",
+                            "description": (
+                                "The ASF skeleton of an AMC `file` (required with one: without "
+                                "it the search is a 422 `MotionFormat`); ignored for other formats"
+                            ),
+                        },
                     },
                 }
             },
@@ -45,14 +53,23 @@ SEARCH_BODY: dict[str, Any] = {
 }
 
 
-async def _upload(request: Request, max_bytes: int) -> tuple[bytes, str]:
-    form = await request.form(max_files=1, max_fields=4, max_part_size=max_bytes)
+async def _upload(
+    request: Request, max_bytes: int
+) -> tuple[bytes, str, search_service.NamedBytes | None]:
+    """The ``file`` part (data, file name) and the optional ``skeleton`` part of the body."""
+    form = await request.form(max_files=2, max_fields=4, max_part_size=max_bytes)
     try:
         file = form.get("file")
         if not isinstance(file, UploadFile):
             raise BadRequestError("the multipart body needs a file part named 'file'")
         data = await file.read()
-        return data, file.filename or "upload"
+        part = form.get("skeleton")
+        skeleton: search_service.NamedBytes | None = None
+        if isinstance(part, UploadFile):
+            skeleton = (await part.read(), part.filename or "skeleton.asf")
+        elif isinstance(part, str):  # sent as a form field rather than a file
+            skeleton = (part.encode("utf-8"), "skeleton.asf")
+        return data, file.filename or "upload", skeleton
     finally:
         await form.close()
 
@@ -64,7 +81,8 @@ async def _upload(request: Request, max_bytes: int) -> tuple[bytes, str]:
     openapi_extra=SEARCH_BODY,
     summary="Clips that move like the query",
     description=(
-        "Send a motion file as multipart (`file`) or Kinect frames as JSON "
+        "Send a motion file as multipart (`file`, and for an AMC file its ASF skeleton as "
+        "`skeleton`) or Kinect frames as JSON "
         "(`FramesSearchRequest`). `score` is a distance: lower is more similar. Query "
         "parameters apply to both; a JSON body's own `k`, `method` and `filters` take precedence."
     ),
@@ -83,13 +101,14 @@ async def search(
     k = min(k, settings.max_k)
     content_type = request.headers.get("content-type", "").split(";")[0].strip().lower()
     if content_type == "multipart/form-data":
-        data, filename = await _upload(request, settings.max_upload_bytes)
+        data, filename, skeleton = await _upload(request, settings.max_upload_bytes)
         state.metrics.queries.labels("upload").inc()
         return await run_in_threadpool(
             search_service.search_upload,
             index=index,
             data=data,
             filename=filename,
+            skeleton=skeleton,
             k=k,
             method=method,
             filters=search_service.clip_filter(filters),

@@ -52,8 +52,8 @@ SAMPLES: dict[str, bytes] = {
 SUFFIX = {"bvh": ".bvh", "trc": ".trc", "kinect-jsonl": ".jsonl", "msr-action3d": ".txt"}
 
 
-def test_formats_are_the_four_known() -> None:
-    assert set(FORMATS) == {"bvh", "trc", "kinect-jsonl", "msr-action3d"}
+def test_formats_are_the_five_known() -> None:
+    assert set(FORMATS) == {"bvh", "trc", "kinect-jsonl", "msr-action3d", "asf-amc"}
 
 
 @pytest.mark.parametrize("fmt", list(SAMPLES))
@@ -117,6 +117,9 @@ def test_txt_is_sniffed_then_defaults_to_msr() -> None:
         ('  {"format": "kinect-jsonl"}\n', "kinect-jsonl"),
         ("1 2 3 4\n", "msr-action3d"),
         ("-0.37 0.37 2.67 1.000000\n", "msr-action3d"),
+        ("#!OML:ASF x.asf\n:FULLY-SPECIFIED\n:DEGREES\n", "asf-amc"),
+        (":DEGREES\n1\n", "asf-amc"),
+        (":version 1.10\n:name VICON\n", None),
         ("1 2 3\n", None),
         ("x y z c\n", None),
         ("", None),

@@ -16,7 +16,7 @@ def touch(path: Path) -> Path:
 
 
 def test_every_format_has_a_suffix_and_every_suffix_a_format() -> None:
-    assert sorted(MOTION_SUFFIXES) == [".bvh", ".jsonl", ".ndjson", ".trc", ".txt"]
+    assert sorted(MOTION_SUFFIXES) == [".amc", ".bvh", ".jsonl", ".ndjson", ".trc", ".txt"]
     assert format_suffixes(*FORMATS) == MOTION_SUFFIXES
     assert all(format_suffixes(fmt) for fmt in FORMATS)
 
@@ -38,12 +38,14 @@ def test_folders_are_searched_recursively_and_sorted_in_place(tmp_path: Path) ->
     run = touch(lib / "a" / "run.TRC")
     take = touch(lib / "take.jsonl")
     msr = touch(lib / "a01_s01_e01.txt")
+    amc = touch(lib / "asf" / "01_01.amc")
+    touch(lib / "asf" / "01.asf")  # a skeleton, not a motion
     touch(lib / "labels.csv")
     touch(lib / "notes.md")
     first = touch(tmp_path / "first.csv")  # named directly: kept whatever its suffix
     last = tmp_path / "missing.bvh"  # named directly: kept even if it does not exist
     found = motion_files([first, lib, last])
-    assert found == [first, *sorted([walk, run, take, msr]), last]
+    assert found == [first, *sorted([walk, run, take, msr, amc]), last]
 
 
 def test_only_the_given_suffixes_are_taken_from_folders(tmp_path: Path) -> None:
