@@ -300,6 +300,18 @@ def map_to_common(points: PointMotion, *, table: MappingTable | str | None = Non
     SkeletonMappingError
         When some common joints have no source; the error lists them.
     """
+    from motion.markers import canonical_markers, is_marker_set, joints_from_markers
+
+    if table is None and is_marker_set(points):
+        joints, methods = joints_from_markers(points)
+        common = map_to_common(joints)
+        common.report.table = "markers"
+        known = {n.upper() for n in canonical_markers(points)}
+        common.report.unused = [n for n in points.names if n.upper() not in known]
+        for joint, method in methods.items():
+            common.report.sources[joint] = f"derived: {method}"
+            common.report.origins[joint] = "derived"
+        return common
     index: dict[str, int] = {}
     for i, name in enumerate(points.names):
         index.setdefault(canonical_name(name), i)

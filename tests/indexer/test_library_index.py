@@ -13,23 +13,11 @@ from indexer.errors import CorruptBundleError, QueryTooShortError
 from indexer.library_index import (
     LibraryIndex,
     add_to_index,
-    build_index,
     load_clip,
-    read_labels,
     remove_from_index,
 )
 from indexer.methods import METHODS
 from motion.sample_data import generate_library
-
-
-@pytest.fixture(scope="module")
-def built(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
-    root = Path(tmp_path_factory.mktemp("lib"))
-    generate_library(root / "lib", clips_per_class=3, seed=4)
-    labels = read_labels(root / "lib" / "labels.csv", "label")
-    report = build_index([root / "lib"], root / "index", labels=labels, progress=False)
-    assert len(report.added) == 24 and not report.skipped
-    return root / "lib", root / "index"
 
 
 def test_every_method_finds_the_query_clip_first(built: tuple[Path, Path]) -> None:
