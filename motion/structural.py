@@ -53,6 +53,8 @@ NECK_BASE_ALONG_CHEST_TO_HEAD = 0.65
 """Where the neck starts on the line from the chest branch to the head joint, when a skeleton
 has no joint there."""
 SPINE_ALONG_PELVIS_TO_CHEST = 0.27
+HEAD_TOP_OVER_TORSO = 0.58
+"""Head joint (the skull's base) to the top of the head over the pelvis-to-chest path."""
 VERTICAL = 0.7
 """|cos| with the up axis above which a bone counts as vertical."""
 UPRIGHT = 0.85
@@ -623,7 +625,8 @@ def map_structure(
             (1.0 - SPINE_ALONG_PELVIS_TO_CHEST, SPINE_ALONG_PELVIS_TO_CHEST),
             method="on the pelvis-chest line",
         )
-    _head(tree, chest, head_end, size, sources, derived)
+    torso = float(np.sum(tree.bone[trunk]))
+    _head(tree, chest, head_end, size, torso, sources, derived)
     return StructuralMapping(
         sources=sources,
         derived=derived,
@@ -639,6 +642,7 @@ def _head(
     chest: int,
     end: int,
     size: float,
+    torso: float,
     sources: dict[str, int],
     derived: dict[str, Derivation],
 ) -> None:
@@ -650,7 +654,20 @@ def _head(
         head = len(nodes) - 2
     else:
         head = 0
-    sources["Head"] = nodes[head]
+    top = HEAD_TOP_OVER_TORSO * torso
+    last = float(tree.bone[nodes[-1]]) if len(nodes) >= 2 else 0.0
+    if branch is None and len(nodes) >= 2 and last > 1.3 * top:
+        # The chain ends at the neck: its End Site reaches the top of a head that has no joint.
+        derived["Head"] = Derivation(
+            (nodes[-1],),
+            (1.0,),
+            toward=(nodes[-1], nodes[-2]),
+            length=top,
+            method="below the neck's end, a head's height",
+        )
+        head = len(nodes) - 1
+    else:
+        sources["Head"] = nodes[head]
     if head > 0:
         sources["ShoulderCenter"] = nodes[0]
     else:

@@ -2,8 +2,8 @@
 
 Each case starts from a sample-generator performer (random proportions and motion), takes its
 joint positions, and changes the skeleton as other exporters do: every name replaced by random
-letters, twist joints inserted in the limbs, fingers and face bones added, hands, feet or the
-neck cut off, an A-pose rest, Z up, other units. The truth is where the untouched skeleton's own
+letters, twist joints inserted in the limbs, fingers and face bones added, hands, feet, the
+neck or the head cut off, an A-pose rest, Z up, other units. The truth is where the untouched skeleton's own
 table puts each common joint (the hand: the knuckles when fingers were added).
 """
 
@@ -141,7 +141,10 @@ def make_case(seed: int) -> Case:
     if rng.random() < 0.25:
         changes.append("no neck")
         rig.remove(rig.index("neck_01"))
-    if rng.random() < 0.3:
+    elif rng.random() < 0.25:
+        changes.append("no head")  # the neck's End Site then reaches the top of the head
+        rig.remove(rig.index("head"))
+    if rng.random() < 0.3 and "no head" not in changes:
         changes.append("face")
         head = rig.index("head")
         for offset in ((3.0, 8.0, 9.0), (-3.0, 8.0, 9.0), (0.0, -2.0, 8.0)):
