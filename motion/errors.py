@@ -45,6 +45,7 @@ class SkeletonMappingError(MotionError):
     """A source skeleton that cannot be mapped onto the common 20-joint skeleton."""
 
     def __init__(self, reason: str, *, missing: list[str] | None = None):
+        self.reason = reason
         self.missing = list(missing or [])
         detail = reason
         if self.missing:

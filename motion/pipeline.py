@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from motion.clip import BvhClip, PointMotion
+from motion.errors import SkeletonMappingError
 from motion.formats import Source, read_motion
 from motion.formats.asf_amc import AsfSkeleton
 from motion.kinematics import forward_kinematics
@@ -32,7 +33,13 @@ def read_common(
     ``skeleton`` is the ASF file of an AMC motion (see :func:`motion.formats.read_motion`).
     """
     motion = read_motion(source, name=name, fmt=fmt, limits=limits, skeleton=skeleton)
-    return map_to_common(to_points(motion), table=table)
+    try:
+        return map_to_common(to_points(motion), table=table)
+    except SkeletonMappingError as exc:
+        label = name or (source.name if isinstance(source, Path) else None)
+        if label is None:
+            raise
+        raise SkeletonMappingError(f"{label}: {exc.reason}", missing=exc.missing) from exc
 
 
 def read_normalised(

@@ -3,14 +3,15 @@
 Each case starts from a sample-generator performer (random proportions and motion), takes its
 joint positions, and changes the skeleton as other exporters do: every name replaced by random
 letters, twist joints inserted in the limbs, fingers and face bones added, hands, feet, the
-neck or the head cut off, an A-pose rest, Z up, other units. The truth is where the untouched skeleton's own
-table puts each common joint (the hand: the knuckles when fingers were added).
+neck or the head cut off, an A-pose rest, Z up, other units. The truth is where the untouched
+skeleton's own table puts each common joint (the hand: the knuckles when fingers were added).
 """
 
 from __future__ import annotations
 
 import string
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -388,3 +389,18 @@ def test_names_that_contradict_the_geometry_make_the_mapping_unsure() -> None:
     assert mirrored.confidence < 0.5 and "left-handed" in mirrored.notes[-1]
     with pytest.raises(SkeletonMappingError, match="unsure in every pose"):
         map_structure_any(swapped, points.parents, [rest], points.positions)
+
+
+def test_an_unmappable_file_is_named_in_the_error(tmp_path: Path) -> None:
+    from motion.clip import BvhClip, BvhJoint
+    from motion.formats.bvh import write_bvh
+    from motion.pipeline import read_common
+
+    joints = [
+        BvhJoint("a", -1, np.zeros(3), ("Xposition", "Yposition", "Zposition")),
+        BvhJoint("b", 0, np.array([0.0, 10.0, 0.0]), ("Zrotation",), np.array([0.0, 10.0, 0])),
+    ]
+    path = write_bvh(BvhClip(joints, np.zeros((3, 4)), 1 / 30), tmp_path / "stick.bvh")
+    with pytest.raises(SkeletonMappingError, match=r"^stick\.bvh: .*five extremities") as caught:
+        read_common(path)
+    assert "HipCenter" in caught.value.missing
