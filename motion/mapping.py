@@ -24,6 +24,8 @@ from numpy.typing import NDArray
 from motion import skeleton
 from motion.clip import FloatArray, PointMotion
 from motion.errors import SkeletonMappingError
+from motion.markers import canonical_markers, is_marker_set, joints_from_markers
+from motion.structural import derive_positions, map_structure_any
 
 Alternative = tuple[str, ...]
 
@@ -237,8 +239,6 @@ def _gather(points: PointMotion, chosen: dict[str, tuple[int, ...]]) -> tuple[Fl
 
 def _map_by_structure(points: PointMotion) -> CommonMotion:
     """The structural mapper's result (``motion.structural``) as a :class:`CommonMotion`."""
-    from motion.structural import derive_positions, map_structure_any
-
     assert points.parents is not None
     rest = points.meta.get("rest")
     poses = (
@@ -300,14 +300,12 @@ def map_to_common(points: PointMotion, *, table: MappingTable | str | None = Non
     SkeletonMappingError
         When some common joints have no source; the error lists them.
     """
-    from motion.markers import canonical_markers, is_marker_set, joints_from_markers
-
-    if table is None and is_marker_set(points):
-        joints, methods = joints_from_markers(points)
+    markers = canonical_markers(points) if table is None and points.parents is None else {}
+    if is_marker_set(markers):
+        joints, methods = joints_from_markers(points, markers)
         common = map_to_common(joints)
         common.report.table = "markers"
-        known = {n.upper() for n in canonical_markers(points)}
-        common.report.unused = [n for n in points.names if n.upper() not in known]
+        common.report.unused = [n for n in points.names if n.upper() not in markers]
         for joint, method in methods.items():
             common.report.sources[joint] = f"derived: {method}"
             common.report.origins[joint] = "derived"

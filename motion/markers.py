@@ -23,6 +23,8 @@ constants in millimetres are converted with :data:`motion.units.CM_PER_UNIT`.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from motion.clip import FloatArray, PointMotion
@@ -84,9 +86,9 @@ def canonical_markers(points: PointMotion) -> Markers:
     return out
 
 
-def is_marker_set(points: PointMotion) -> bool:
-    """Whether the points look like a marker set this module reads (both ASIS markers)."""
-    return points.parents is None and all(m in canonical_markers(points) for m in PELVIS)
+def is_marker_set(markers: Markers) -> bool:
+    """Whether canonical markers are a set this module reads (both ASIS markers)."""
+    return all(m in markers for m in PELVIS)
 
 
 def _unit(v: FloatArray) -> FloatArray:
@@ -133,17 +135,6 @@ def chord(
     return np.asarray(lateral + d * (cos * along + sin * away), dtype=np.float64)
 
 
-def _pelvis_up(m: Markers) -> FloatArray:
-    """The pelvis's superior axis from its markers (zeros without them)."""
-    back = _mid(m["LPSI"], m["RPSI"]) if "LPSI" in m and "RPSI" in m else m.get("SACR")
-    if back is None or not all(k in m for k in PELVIS):
-        return np.zeros((next(iter(m.values())).shape[0], 3)) if m else np.zeros((0, 3))
-    right = _unit(m["RASI"] - m["LASI"])
-    forward = _mid(m["LASI"], m["RASI"]) - back
-    forward = _unit(forward - np.sum(forward * right, axis=1, keepdims=True) * right)
-    return np.asarray(np.cross(right, forward), dtype=np.float64)
-
-
 def hinge(
     top: FloatArray,
     bottom: FloatArray,
@@ -178,23 +169,41 @@ def hinge(
     return np.asarray(centre, dtype=np.float64)
 
 
-def _harrington(m: Markers, mm: float) -> tuple[FloatArray, FloatArray] | None:
-    """Left and right hip centres, or None without the pelvis markers."""
-    if not all(k in m for k in PELVIS):
-        return None
-    if "LPSI" in m and "RPSI" in m:
-        back = _mid(m["LPSI"], m["RPSI"])
-    elif "SACR" in m:
-        back = m["SACR"]
-    else:
+@dataclass(frozen=True)
+class _Pelvis:
+    """The pelvis frame of its markers: ASIS midpoint, unit axes, width and depth (per frame)."""
+
+    origin: FloatArray
+    right: FloatArray
+    forward: FloatArray
+    up: FloatArray
+    width: FloatArray
+    depth: FloatArray
+
+
+def _pelvis(m: Markers) -> _Pelvis | None:
+    """The pelvis frame, or None without both ASIS and the PSIS (or sacrum) markers."""
+    back = _mid(m["LPSI"], m["RPSI"]) if "LPSI" in m and "RPSI" in m else m.get("SACR")
+    if back is None or not all(k in m for k in PELVIS):
         return None
     origin = _mid(m["LASI"], m["RASI"])
     right = _unit(m["RASI"] - m["LASI"])
     forward = origin - back
     forward = _unit(forward - np.sum(forward * right, axis=1, keepdims=True) * right)
-    up = np.cross(right, forward)  # right × anterior = superior in a right-handed frame
-    width = np.linalg.norm(m["RASI"] - m["LASI"], axis=1, keepdims=True)
-    depth = np.linalg.norm(origin - back, axis=1, keepdims=True)
+    return _Pelvis(
+        origin=origin,
+        right=right,
+        forward=forward,
+        up=np.cross(right, forward),  # right × anterior = superior in a right-handed frame
+        width=np.linalg.norm(m["RASI"] - m["LASI"], axis=1, keepdims=True),
+        depth=np.linalg.norm(origin - back, axis=1, keepdims=True),
+    )
+
+
+def _harrington(pelvis: _Pelvis, mm: float) -> tuple[FloatArray, FloatArray]:
+    """Left and right hip centres."""
+    origin, right, forward, up = pelvis.origin, pelvis.right, pelvis.forward, pelvis.up
+    width, depth = pelvis.width, pelvis.depth
     x = -0.24 * depth - 9.9 * mm
     y = -0.30 * width - 10.9 * mm
     z = 0.33 * width + 7.3 * mm
@@ -202,13 +211,17 @@ def _harrington(m: Markers, mm: float) -> tuple[FloatArray, FloatArray] | None:
     return base - z * right, base + z * right
 
 
-def joints_from_markers(points: PointMotion) -> tuple[PointMotion, dict[str, str]]:
+def joints_from_markers(
+    points: PointMotion, markers: Markers | None = None
+) -> tuple[PointMotion, dict[str, str]]:
     """Estimated joint centres under ``kinect_v1`` names, and the method of each.
 
     Parameters
     ----------
     points : PointMotion
         Markers, positions of shape (n_frames, n_markers, 3).
+    markers : dict, optional
+        ``canonical_markers(points)``, when the caller has it already.
 
     Returns
     -------
@@ -217,7 +230,7 @@ def joints_from_markers(points: PointMotion) -> tuple[PointMotion, dict[str, str
     dict of str to str
         Common joint name → how it was estimated.
     """
-    m = canonical_markers(points)
+    m = canonical_markers(points) if markers is None else markers
     mm = 0.1 / CM_PER_UNIT.get(points.units or "mm", 0.1)  # source units per millimetre
     out: dict[str, FloatArray] = {}
     how: dict[str, str] = {}
@@ -226,19 +239,19 @@ def joints_from_markers(points: PointMotion) -> tuple[PointMotion, dict[str, str
         if value is not None:
             out[joint], how[joint] = value, method
 
-    hips_up = _pelvis_up(m)
-    hips = _harrington(m, mm)
-    if hips is not None:
-        put("HipLeft", hips[0], "Harrington 2007 from the pelvis markers")
-        put("HipRight", hips[1], "Harrington 2007 from the pelvis markers")
+    height = _height(m, mm)
+    pelvis = _pelvis(m)
+    if pelvis is not None:
+        left, right = _harrington(pelvis, mm)
+        put("HipLeft", left, "Harrington 2007 from the pelvis markers")
+        put("HipRight", right, "Harrington 2007 from the pelvis markers")
         # The common HipCenter is the pelvis's root joint (BVH rigs' Hips), about 0.035 H above
         # the line between the hip centres.
         put(
             "HipCenter",
-            _mid(*hips) + PELVIS_ABOVE_HIPS * _height(m, mm) * hips_up,
+            _mid(left, right) + PELVIS_ABOVE_HIPS * height * pelvis.up,
             "0.035 H above the hip centres' midpoint",
         )
-    height = _height(m, mm)
     for side, s in (("Left", "L"), ("Right", "R")):
         _limb_joints(m, side, s, out, how, mm, height)
     if "C7" in m and "CLAV" in m:

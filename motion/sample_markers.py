@@ -81,7 +81,6 @@ def place_markers(
         j["ShoulderRight"] - j["ShoulderLeft"], j["ShoulderCenter"] - j["Spine"]
     )
     out: dict[str, FloatArray] = {}
-    mid_asis = None
     for s, side, sign in (("R", "Right", 1.0), ("L", "Left", -1.0)):
         lat, t_lat = sign * right, sign * t_right
         out[f"{s}ASI"] = j[f"Hip{side}"] + d * (5 * forward + 8 * up + 3.5 * lat)

@@ -284,7 +284,6 @@ class _Leg:
     knee: int
     ankle: int
     foot: int | None
-    score: float
     tip: int | None = None
     tail: float = 0.0
     length: float = 0.0
@@ -311,9 +310,9 @@ def _leg(tree: _Tree, pelvis: int, end: int, up: FloatArray, size: float) -> _Le
     if ankle is None:
         raise SkeletonMappingError("a leg has no long vertical bone (no shin)")
     try:
-        top, mid, score = _limb(cum, ankle, THIGH_OVER_SHANK, first=1, skip=skip)
+        top, mid, _ = _limb(cum, ankle, THIGH_OVER_SHANK, first=1, skip=skip)
     except SkeletonMappingError:
-        top, mid, score = _limb(cum, ankle, THIGH_OVER_SHANK, first=1)
+        top, mid, _ = _limb(cum, ankle, THIGH_OVER_SHANK, first=1)
     foot = next(
         (k for k in range(ankle + 1, len(nodes)) if cum[k] - cum[ankle] > _TINY * size), None
     )
@@ -322,7 +321,6 @@ def _leg(tree: _Tree, pelvis: int, end: int, up: FloatArray, size: float) -> _Le
         knee=nodes[mid],
         ankle=nodes[ankle],
         foot=None if foot is None else nodes[foot],
-        score=score,
         tip=nodes[-1] if ankle < len(nodes) - 1 else None,
         tail=float(cum[-1] - cum[ankle]),
         length=float(cum[ankle] - cum[top]),

@@ -24,7 +24,7 @@ from motion import skeleton
 from motion.clip import PointMotion
 from motion.errors import SkeletonMappingError
 from motion.kinematics import forward_kinematics
-from motion.mapping import map_to_common
+from motion.mapping import CommonMotion, map_to_common
 from motion.sample_data import CLASSES, generate_clip
 from motion.structural import map_structure, map_structure_any
 
@@ -197,16 +197,14 @@ def _subtree(rig: _Rig, top: int) -> list[int]:
     return out
 
 
-def _errors_cm(case: Case) -> np.ndarray:
+def _errors_cm(case: Case, common: CommonMotion) -> np.ndarray:
     """Worst error per common joint over the frames, in cm."""
-    common = map_to_common(case.points)
     assert common.report.table == "structure"
     gap = np.linalg.norm(common.positions - case.truth, axis=2) * case.cm_per_unit
     return np.asarray(gap.max(axis=0))
 
 
-def _swapped(case: Case) -> bool:
-    common = map_to_common(case.points)
+def _swapped(case: Case, common: CommonMotion) -> bool:
     left, right = skeleton.LEFT, skeleton.RIGHT
     own = np.linalg.norm(common.positions[:, left] - case.truth[:, left], axis=2).mean()
     other = np.linalg.norm(common.positions[:, left] - case.truth[:, right], axis=2).mean()
@@ -242,8 +240,9 @@ def _sweep(n: int) -> tuple[float, int, list[str]]:
     good, swapped, failures = 0, 0, []
     for seed in range(n):
         case = make_case(seed)
-        swapped += _swapped(case)
-        errors = _errors_cm(case)
+        common = map_to_common(case.points)
+        swapped += _swapped(case, common)
+        errors = _errors_cm(case, common)
         worst = int(np.argmax(errors))
         if errors[worst] <= TOLERANCE_CM:
             good += 1

@@ -10,8 +10,6 @@
 
 from __future__ import annotations
 
-import random
-import re
 import tracemalloc
 from collections.abc import Callable
 
@@ -32,6 +30,7 @@ from motion.formats.asf_amc import (
 )
 from motion.kinematics import forward_kinematics
 from tests.motion.formats.test_asf_amc import SMALL_AMC, SMALL_ASF
+from tests.support import fuzzing
 from tests.support.asf_amc import CMU_BONES, amc_text, asf_text, random_frames
 
 DEADLINE_MS = 2000
@@ -116,54 +115,15 @@ ODD_NUMBERS = [
     b"0", b"1", b"-1", b"+2", b"2.0", b"7", b"199999", b"200001", b"9" * 25, b"9" * 5000,
     "²".encode(), "١".encode(), b"1_0", b"0x10", b"nan", b"-inf", b"1e309", b"1e308", b"", b"x",
 ]  # fmt: skip
-_NUMBER = re.compile(rb"-?\d[\d.eE+-]*")
 
 
 EDITS = ("flip", "insert", "delete", "truncate", "dup-line", "drop-line", "swap-lines", "endings",
          "number")  # fmt: skip
 
 
-@st.composite
-def mutations(draw: st.DrawFn, data: bytes) -> bytes:
+def mutations(data: bytes) -> st.SearchStrategy[bytes]:
     """Apply 1-4 random edits to ``data``, anywhere in it."""
-    rnd = random.Random(draw(st.integers(0, 2**32 - 1)))
-    for _ in range(draw(st.integers(1, 4))):
-        kind = draw(st.sampled_from(EDITS))
-        at = rnd.randint(0, len(data))
-        if kind == "flip" and data:
-            at = min(at, len(data) - 1)
-            data = data[:at] + bytes([draw(st.integers(1, 255))]) + data[at + 1 :]
-        elif kind == "insert":
-            token = draw(
-                st.sampled_from(TOKENS)
-                | st.binary(min_size=1, max_size=8).map(lambda b: b.replace(b"\x00", b"\x01"))
-                | st.floats().map(lambda f: repr(f).encode())
-            )
-            data = data[:at] + token + data[at:]
-        elif kind == "delete":
-            data = data[:at] + data[at + draw(st.integers(1, 40)) :]
-        elif kind == "truncate":
-            data = data[:at]
-        elif kind in ("dup-line", "drop-line", "swap-lines"):
-            lines = data.split(b"\n")
-            i, j = rnd.randrange(len(lines)), rnd.randrange(len(lines))
-            if kind == "swap-lines":
-                lines[i], lines[j] = lines[j], lines[i]
-            else:
-                repeat = draw(st.integers(2, 50)) if kind == "dup-line" else 0
-                lines = [*lines[:i], *[lines[i]] * repeat, *lines[i + 1 :]]
-            data = b"\n".join(lines)
-        elif kind == "number":
-            spans = [m.span() for m in _NUMBER.finditer(data)]
-            if spans:
-                start, end = rnd.choice(spans)
-                new = draw(
-                    st.sampled_from(ODD_NUMBERS) | st.floats().map(lambda f: repr(f).encode())
-                )
-                data = data[:start] + new + data[end:]
-        elif kind == "endings":
-            data = data.replace(b"\n", draw(st.sampled_from([b"\r\n", b"\r", b"\n\n", b" \n"])))
-    return data
+    return fuzzing.mutations(data, tokens=TOKENS, odd_numbers=ODD_NUMBERS, edits=EDITS)
 
 
 SEPARATORS = [b" ", b" ", b"\t", b"\n", b"\n", b"\r\n"]

@@ -9,7 +9,6 @@
 
 from __future__ import annotations
 
-import random
 import re
 import tracemalloc
 
@@ -23,6 +22,7 @@ from motion.clip import ALL_CHANNELS, BvhClip, BvhJoint
 from motion.errors import MotionFormatError
 from motion.formats.bvh import format_bvh, read_bvh
 from motion.kinematics import END_SITE_SUFFIX, forward_kinematics, global_transforms
+from tests.support import fuzzing
 
 MEMORY_CAP = 64 * 2**20  # bytes traced while reading one input, at most...
 MEMORY_PER_INPUT_BYTE = 100  # ...and no more than 1 MB plus this many bytes per input byte
@@ -146,57 +146,19 @@ ODD_NUMBERS = [
     b"9" * 5000, "²".encode(), "٣".encode(), "１".encode(), b"1_0", b"0x10", b"nan", b"-inf",
     b"1e309", b"", b"x",
 ]  # fmt: skip
-_NUMBER = re.compile(rb"-?\d[\d.eE+-]*")
 _COUNT = re.compile(rb"(?<=Frames:)[ \t]*\S*|(?<=CHANNELS)[ \t]+\S+")
 
 
-@st.composite
-def mutations(draw: st.DrawFn, data: bytes) -> bytes:
+BVH_EDITS = (
+    "flip", "insert", "delete", "truncate", "dup-line", "drop-line", "endings", "number", "count",
+)  # fmt: skip
+
+
+def mutations(data: bytes) -> st.SearchStrategy[bytes]:
     """Apply 1-4 random edits to ``data``, anywhere in it."""
-    # Positions come from a Random seeded by hypothesis: its own integers (and st.randoms) favour
-    # small values, which would put most edits on the first line.
-    rnd = random.Random(draw(st.integers(0, 2**32 - 1)))
-    for _ in range(draw(st.integers(1, 4))):
-        kind = draw(
-            st.sampled_from(
-                [
-                    *("flip", "insert", "delete", "truncate", "dup-line", "drop-line"),
-                    *("endings", "number", "count"),
-                ]
-            )
-        )
-        at = rnd.randint(0, len(data))
-        if kind == "flip" and data:
-            at = min(at, len(data) - 1)
-            data = data[:at] + bytes([draw(st.integers(1, 255))]) + data[at + 1 :]
-        elif kind == "insert":
-            token = draw(
-                st.sampled_from(TOKENS)
-                | st.binary(min_size=1, max_size=8).map(lambda b: b.replace(b"\x00", b"\x01"))
-                | st.integers().map(lambda i: str(i).encode())
-                | st.floats().map(lambda f: repr(f).encode())
-            )
-            data = data[:at] + token + data[at:]
-        elif kind == "delete":
-            data = data[:at] + data[at + draw(st.integers(1, 40)) :]
-        elif kind == "truncate":
-            data = data[:at]
-        elif kind in ("dup-line", "drop-line"):
-            lines = data.split(b"\n")
-            i = rnd.randrange(len(lines))
-            repeat = draw(st.integers(2, 50)) if kind == "dup-line" else 0
-            data = b"\n".join([*lines[:i], *[lines[i]] * repeat, *lines[i + 1 :]])
-        elif kind in ("number", "count"):
-            spans = [m.span() for m in (_NUMBER if kind == "number" else _COUNT).finditer(data)]
-            if spans:
-                start, end = rnd.choice(spans)
-                new = draw(
-                    st.sampled_from(ODD_NUMBERS) | st.floats().map(lambda f: repr(f).encode())
-                )
-                data = data[:start] + (b" " if kind == "count" else b"") + new + data[end:]
-        elif kind == "endings":
-            data = data.replace(b"\n", draw(st.sampled_from([b"\r\n", b"\r", b"\n\n", b" \n"])))
-    return data
+    return fuzzing.mutations(
+        data, tokens=TOKENS, odd_numbers=ODD_NUMBERS, edits=BVH_EDITS, counts=_COUNT
+    )
 
 
 @st.composite
