@@ -6,6 +6,10 @@ widened by w on each side: the two clips are stretched onto each other, then war
 w frames. On Bandai-Namco dataset-2 this lifted mAP from 0.78 (unconstrained) to 0.84 at
 w = 4 frames at 15 fps, and each comparison costs O((n + m)·w) instead of O(n·m)
 (docs/retrieval.md).
+
+A query may carry a weight per frame and dimension (its reliability, see
+:meth:`indexer.sequences.SequenceEncoder.step_weights`): the squared step cost becomes
+Σ_k w_ik (a_ik − b_jk)², so that what the sensor did not see counts less.
 """
 
 from __future__ import annotations
@@ -24,8 +28,9 @@ _INF = 1e300
 
 @numba.njit(cache=True, nogil=True, fastmath=True)
 def _band_dtw(
-    a: FloatArray, b: FloatArray, window: int, squared: bool
+    a: FloatArray, b: FloatArray, window: int, squared: bool, weights: FloatArray
 ) -> float:  # pragma: no cover - jitted
+    weighted = weights.shape[0] > 0
     n, m = a.shape[0], b.shape[0]
     prev = np.empty(m + 1)
     cur = np.empty(m + 1)
@@ -44,9 +49,15 @@ def _band_dtw(
             if prev_lo <= j <= prev_hi and prev[j] < best:
                 best = prev[j]
             d = 0.0
-            for k in range(a.shape[1]):
-                t = a[i - 1, k] - b[j - 1, k]
-                d += t * t
+            if weighted:
+                for k in range(a.shape[1]):
+                    t = a[i - 1, k] - b[j - 1, k]
+                    d += weights[i - 1, k] * t * t
+                d = max(d, 0.0)  # negative weights (weighted_steps) may round below zero
+            else:
+                for k in range(a.shape[1]):
+                    t = a[i - 1, k] - b[j - 1, k]
+                    d += t * t
             cur[j] = (d if squared else np.sqrt(d)) + best
             left = cur[j]
         prev, cur = cur, prev
@@ -54,6 +65,22 @@ def _band_dtw(
     if squared:
         return float(np.sqrt(prev[m] / (n + m)))
     return float(prev[m] / (n + m))
+
+
+@numba.njit(cache=True, nogil=True, fastmath=True)
+def _extend(seq: AnyFloats, basis: FloatArray) -> FloatArray:  # pragma: no cover - jitted
+    m, k = seq.shape
+    u = basis.shape[1]
+    out = np.empty((m, k + u))
+    for i in range(m):
+        for c in range(k):
+            out[i, c] = seq[i, c]
+        for j in range(u):
+            acc = 0.0
+            for c in range(k):
+                acc += seq[i, c] * basis[c, j]
+            out[i, k + j] = acc
+    return out
 
 
 @numba.njit(cache=True, parallel=True)
@@ -64,18 +91,44 @@ def _band_dtw_many(
     rows: NDArray[np.int64],
     window: int,
     squared: bool,
+    weights: FloatArray,
+    basis: FloatArray,
 ) -> FloatArray:  # pragma: no cover - jitted
+    """Row r: DTW against sequence ``rows[r]``, extended by ``seq @ basis`` if it has columns."""
     out = np.empty(rows.shape[0])
-    dims = query.shape[1]
+    dims = basis.shape[0]
+    extend = basis.shape[1] > 0
     for r in numba.prange(rows.shape[0]):
         c = rows[r]
         start, end = offsets[c], offsets[c + 1]
         seq = flat[start:end].reshape(((end - start) // dims, dims))
-        out[r] = _band_dtw(query, seq, window, squared)
+        if extend:
+            out[r] = _band_dtw(query, _extend(seq, basis), window, squared, weights)
+        else:
+            out[r] = _band_dtw(query, seq, window, squared, weights)
     return out
 
 
-def band_dtw(a: FloatArray, b: FloatArray, window: int, *, squared: bool = False) -> float:
+_UNWEIGHTED = np.empty((0, 0))
+
+
+def _query_weights(weights: AnyFloats | None, shape: tuple[int, ...]) -> FloatArray:
+    if weights is None:
+        return _UNWEIGHTED
+    w = np.ascontiguousarray(weights, dtype=np.float64)
+    if w.shape != shape:
+        raise ValueError(f"weights must have the query's shape {shape}, got {w.shape}")
+    return w
+
+
+def band_dtw(
+    a: FloatArray,
+    b: FloatArray,
+    window: int,
+    *,
+    squared: bool = False,
+    weights: AnyFloats | None = None,
+) -> float:
     """Banded DTW distance between two sequences.
 
     Parameters
@@ -86,6 +139,8 @@ def band_dtw(a: FloatArray, b: FloatArray, window: int, *, squared: bool = False
         Band half-width w in frames around the scaled diagonal (0 = uniform scaling only).
     squared : bool
         Sum squared Euclidean step costs and return √(total / (n + m)) (dtaidistance's cost).
+    weights : ndarray of shape (n, d), optional
+        Per-frame, per-dimension weights of ``a`` in the step cost.
 
     Returns
     -------
@@ -102,6 +157,7 @@ def band_dtw(a: FloatArray, b: FloatArray, window: int, *, squared: bool = False
             np.ascontiguousarray(b, dtype=np.float64),
             max(0, int(window)),
             squared,
+            _query_weights(weights, a.shape),
         )
     )
 
@@ -142,8 +198,12 @@ class SequenceStore:
         window: int,
         *,
         squared: bool = False,
+        weights: AnyFloats | None = None,
     ) -> FloatArray:
-        """Banded DTW from ``query`` (n, d) to the sequences ``rows`` (all when None)."""
+        """Banded DTW from ``query`` (n, d) to the sequences ``rows`` (all when None).
+
+        ``weights`` (n, d), optional: the query's step-cost weights (see the module docstring).
+        """
         if rows is None:
             rows = np.arange(len(self), dtype=np.int64)
         q = np.ascontiguousarray(query, dtype=np.float64)
@@ -156,5 +216,47 @@ class SequenceStore:
             np.ascontiguousarray(rows, dtype=np.int64),
             max(0, int(window)),
             squared,
+            _query_weights(weights, q.shape),
+            np.empty((self.dims, 0)),
+        )
+        return out
+
+    def distances_extended(
+        self,
+        query: AnyFloats,
+        rows: NDArray[np.int64] | None,
+        window: int,
+        *,
+        squared: bool,
+        weights: AnyFloats,
+        basis: AnyFloats,
+    ) -> FloatArray:
+        """Weighted banded DTW against the sequences ``rows``, each extended by ``seq @ basis``.
+
+        ``query`` (n, d + u) is already extended, ``weights`` (n, d + u) weigh its dimensions
+        and ``basis`` has shape (d, u): see :mod:`indexer.weighted_steps`.
+        """
+        if rows is None:
+            rows = np.arange(len(self), dtype=np.int64)
+        b = np.ascontiguousarray(basis, dtype=np.float64)
+        q = np.ascontiguousarray(query, dtype=np.float64)
+        if (
+            b.ndim != 2
+            or b.shape[0] != self.dims
+            or q.shape != (q.shape[0], self.dims + b.shape[1])
+        ):
+            raise ValueError(
+                f"basis must be ({self.dims}, u) and the query (frames, {self.dims} + u), "
+                f"got {b.shape} and {q.shape}"
+            )
+        out: FloatArray = _band_dtw_many(
+            q,
+            self.flat,
+            self.offsets,
+            np.ascontiguousarray(rows, dtype=np.int64),
+            max(0, int(window)),
+            squared,
+            _query_weights(weights, q.shape),
+            b,
         )
         return out

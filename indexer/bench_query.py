@@ -5,11 +5,14 @@ The library of an existing index is grown to N clips with perturbed copies of it
 models into a bundle in a temporary folder (the index itself is not touched). Queries are real
 source files of the index, read and normalised as a user's upload would be (BVH in, top 20 out),
 then ranked by the default pipeline and by its exact reference (banded DTW against every clip);
-recall@20 is the overlap of the two top-20 lists.
+recall@20 is the overlap of the two top-20 lists. Each query is ranked a third time with its legs
+marked inferred, which takes the reliability-weighted step cost (:mod:`indexer.weighted_steps`):
+the cost of a Kinect query whose legs were lost, against the same query fully measured.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import os
 import resource
@@ -25,6 +28,7 @@ import numpy as np
 from indexer.bundle import IndexBundle
 from indexer.library_index import LibraryIndex, load_clip, method_manifest
 from mocap_common.progress import progress_bar
+from motion import skeleton
 from motion.normalise import NormalisedMotion
 
 
@@ -88,6 +92,21 @@ def grow_bundle(index: LibraryIndex, target: Path, n_clips: int, seed: int, prog
             )
 
 
+LEGS = tuple(
+    skeleton.INDEX[n]
+    for n in ("HipLeft", "KneeLeft", "AnkleLeft", "FootLeft", "HipRight", "KneeRight",
+              "AnkleRight", "FootRight")
+)  # fmt: skip
+"""The joints a Kinect loses first (out of view, self-occluded)."""
+
+
+def with_inferred(motion: NormalisedMotion, joints: tuple[int, ...]) -> NormalisedMotion:
+    """The same motion with ``joints`` marked inferred (tracking state 1) in every frame."""
+    tracking = motion.tracking.copy()
+    tracking[:, list(joints)] = 1
+    return dataclasses.replace(motion, tracking=tracking)
+
+
 def _rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
@@ -125,7 +144,7 @@ def bench_query(
             paths[i] for i in rng.choice(len(paths), min(n_queries, len(paths)), replace=False)
         ]
         library.search(load_clip(queries[0]).motion, k=k)  # compile outside the timings
-        fast_ms, search_ms, exact_ms, recalls = [], [], [], []
+        fast_ms, search_ms, exact_ms, weighted_ms, recalls = [], [], [], [], []
         for path in progress_bar(queries, "queries", enabled=progress):
             t0 = time.perf_counter()
             motion = load_clip(path).motion
@@ -137,6 +156,10 @@ def bench_query(
             exact, _ = library.search(motion, k=k, method="band-dtw")
             exact_ms.append((time.perf_counter() - t1) * 1e3)
             recalls.append(len({h.id for h in hits} & {h.id for h in exact}) / max(len(exact), 1))
+            lost_legs = with_inferred(motion, LEGS)
+            t2 = time.perf_counter()
+            library.search(lost_legs, k=k)
+            weighted_ms.append((time.perf_counter() - t2) * 1e3)
         disk = _dir_bytes(work / "index")
         memory_mb = _rss_mb() - rss_before
         library.close()
@@ -152,6 +175,8 @@ def bench_query(
         "exact_p50_ms": float(np.median(exact_ms)),
         "exact_p99_ms": float(np.percentile(exact_ms, 99)),
         "ratio_exact_over_default": float(np.median(exact_ms) / np.median(search_ms)),
+        "weighted_search_p50_ms": float(np.median(weighted_ms)),
+        "ratio_weighted_over_default": float(np.median(weighted_ms) / np.median(search_ms)),
         "recall_at_20": float(np.mean(recalls)),
         "candidates": library.params.candidate_count(n_clips),
         "bytes_per_clip_disk": disk / n_clips,
@@ -160,5 +185,6 @@ def bench_query(
         "cores": os.cpu_count(),
         "load_avg_1min": os.getloadavg()[0],
         "timing": "p50/p99: the query file read, normalised and ranked (BVH in, top 20 out); "
-        "search_p50 and exact_*: ranking only",
+        "search_p50 and exact_*: ranking only; weighted_search_p50: ranking the same queries "
+        "with their legs marked inferred (reliability-weighted step cost, docs/retrieval.md)",
     }

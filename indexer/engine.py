@@ -30,6 +30,7 @@ from indexer.encoder import PyramidEncoder
 from indexer.methods import DEFAULT_METHOD, METHODS, Method
 from indexer.pyramid import Descriptor, DescriptorMatrix
 from indexer.sequences import SequenceEncoder
+from indexer.weighted_steps import QueryReliability
 from mocap_common.threads import single_thread_faiss
 from motion.normalise import NormalisedMotion
 
@@ -54,6 +55,8 @@ class ClipCode:
 
     sequence: NDArray[np.float32]
     embedding: NDArray[np.float32]
+    reliability: QueryReliability | None = None
+    """A query's unreliable features (:mod:`indexer.weighted_steps`); None: all measured."""
     descriptor: Descriptor | None = None
     bag: NDArray[np.float64] | None = None
 
@@ -93,11 +96,25 @@ class RankingParams:
         return max(0, round(self.window_s * fps))
 
     def rerank(
-        self, store: SequenceStore, query: NDArray[Any], rows: IntArray | None, fps: float
+        self,
+        store: SequenceStore,
+        query: NDArray[Any],
+        rows: IntArray | None,
+        fps: float,
+        *,
+        reliability: QueryReliability | None = None,
     ) -> FloatArray:
-        """Banded DTW from ``query`` to ``rows`` of ``store`` (all when None), duration-gated."""
-        d = store.distances(query, rows, self.window_frames(fps), squared=self.squared)
+        """Banded DTW from ``query`` to ``rows`` of ``store`` (all when None), duration-gated.
+
+        With ``reliability``, the step cost counts the query's unreliable features less
+        (:mod:`indexer.weighted_steps`).
+        """
         lengths = np.diff(store.offsets) // store.dims
+        window = self.window_frames(fps)
+        if reliability is None:
+            d = store.distances(query, rows, window, squared=self.squared)
+        else:
+            d = reliability.distances(store, query, rows, window, squared=self.squared)
         return d + gate_penalty(
             query.shape[0], lengths if rows is None else lengths[rows], self.max_duration_ratio
         )
@@ -141,7 +158,11 @@ class RetrievalModel:
 
     def encode(self, motion: NormalisedMotion) -> ClipCode:
         sequence = self.sequences.sequence(motion)
-        code = ClipCode(sequence=sequence, embedding=self.sequences.embed(sequence))
+        code = ClipCode(
+            sequence=sequence,
+            embedding=self.sequences.embed(sequence),
+            reliability=self.sequences.reliability(motion),
+        )
         if self.pyramid is not None:
             code.descriptor = self.pyramid.transform_one(motion)
             code.bag = self.pyramid.bag_of_codes(motion)
@@ -189,7 +210,9 @@ class Ranker:
         return self.params.window_frames(self.target_fps)
 
     def _dtw(self, query: ClipCode, rows: IntArray) -> FloatArray:
-        return self.params.rerank(self.store, query.sequence, rows, self.target_fps)
+        return self.params.rerank(
+            self.store, query.sequence, rows, self.target_fps, reliability=query.reliability
+        )
 
     def _first_stage(self, query: ClipCode, method: Method) -> FloatArray:
         """Distances of every row under the first stage of ``method``."""

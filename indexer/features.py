@@ -7,7 +7,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from motion import skeleton
 from motion.normalise import NormalisedMotion
+from motion.reliability import joint_weights
 
 FloatArray = NDArray[np.float64]
 
@@ -39,3 +41,19 @@ class FrameFeatures:
             return np.ascontiguousarray(flat, dtype=np.float64)
         velocity = motion.root_velocity() * self.velocity_seconds
         return np.ascontiguousarray(np.concatenate([flat, velocity], axis=1), dtype=np.float64)
+
+    def weights(self, motion: NormalisedMotion) -> FloatArray:
+        """Reliability of every feature (:func:`motion.reliability.joint_weights`).
+
+        A joint's three coordinates share its weight; the root velocity takes the root's.
+
+        Returns
+        -------
+        ndarray of shape (n_frames, n_features), values in [0, 1]
+        """
+        joints = joint_weights(motion.tracking, motion.filled)
+        per_coordinate = np.repeat(joints, 3, axis=1)
+        if not self.root_velocity:
+            return np.ascontiguousarray(per_coordinate)
+        root = np.repeat(joints[:, skeleton.ROOT : skeleton.ROOT + 1], 3, axis=1)
+        return np.ascontiguousarray(np.concatenate([per_coordinate, root], axis=1))

@@ -176,7 +176,7 @@ def _find_table(src: Path, labels_csv: Path | None) -> tuple[Path, Path | None]:
 
 
 def _read(
-    entries: list[_Entry], mode: Mode, progress: bool, skip: bool
+    entries: list[_Entry], mode: Mode, progress: bool, skip: bool, level: bool | None = None
 ) -> tuple[list[NormalisedMotion | None], list[tuple[Path, str]]]:
     """Each entry's normalised motion (``None`` where it was skipped), and the skipped files."""
     motions: list[NormalisedMotion | None] = []
@@ -187,7 +187,7 @@ def _read(
     )
     for entry in bar:
         try:
-            motions.append(read_normalised(entry.path, mode=mode))
+            motions.append(read_normalised(entry.path, mode=mode, level=level))
         except MotionError as exc:
             if not skip:
                 exc.add_note(f"while loading {entry.path} into a labelled library")
@@ -207,6 +207,7 @@ def load_labelled(
     mode: Mode = "clip",
     progress: bool = True,
     skip_unreadable: bool = False,
+    level: bool | None = None,
 ) -> LabelledLibrary:
     """Read and normalise every clip of a labelled library.
 
@@ -231,6 +232,8 @@ def load_labelled(
         Show a progress bar while reading.
     skip_unreadable : bool
         Leave out (and list in ``skipped``) files that raise a domain error, instead of raising.
+    level : bool, optional
+        Level tilted cameras (:func:`motion.normalise.normalise`; None: the source's default).
 
     Returns
     -------
@@ -257,7 +260,7 @@ def load_labelled(
         raise LibraryError(f"no clip left after the filters {shown}", file=table or folder)
     labels = [_value(e, label_column) for e in entries]
     groups = [_value(e, group_column) for e in entries] if group_column else None
-    motions, skipped = _read(entries, mode, progress, skip_unreadable)
+    motions, skipped = _read(entries, mode, progress, skip_unreadable, level)
     keep = [k for k, m in enumerate(motions) if m is not None]
     return LabelledLibrary(
         paths=[entries[k].path for k in keep],

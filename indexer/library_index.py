@@ -8,6 +8,7 @@ sequence, the STPM descriptor and the bag of codes (extras); the learned models 
 from __future__ import annotations
 
 import csv
+import hashlib
 import time
 from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass, field
@@ -29,6 +30,7 @@ from indexer.sequences import SequenceEncoder
 from mocap_common.progress import progress_bar
 from motion.errors import MotionError
 from motion.formats import motion_files as expand_motion_files
+from motion.formats.asf_amc import find_skeleton
 from motion.normalise import NormalisedMotion, normalise
 from motion.pipeline import read_common
 
@@ -102,6 +104,18 @@ def read_labels(csv_path: Path, label_column: str) -> dict[Path, str]:
         return {(csv_path.parent / row["file"]).resolve(): row[label_column] for row in reader}
 
 
+def motion_hash(path: Path, *, skeleton: Path | None = None) -> str:
+    """The catalog's ``content_hash`` of a motion file: its SHA-256, and for an AMC file that of
+    its ASF skeleton too (one AMC under two skeletons is two motions).
+
+    Call it after the file has been read: the AMC's skeleton is then known to be found.
+    """
+    if path.suffix.lower() != ".amc":
+        return hash_file(path)
+    asf = skeleton if skeleton is not None else find_skeleton(path)
+    return hashlib.sha256(f"amc {hash_file(path)} asf {hash_file(asf)}".encode()).hexdigest()
+
+
 def load_clip(path: Path, *, skeleton: Path | None = None) -> Loaded:
     """Read, map and normalise (clip mode) one file; domain errors propagate.
 
@@ -113,7 +127,7 @@ def load_clip(path: Path, *, skeleton: Path | None = None) -> Loaded:
         path=path,
         motion=motion,
         skeleton=common.report.table,
-        content_hash=hash_file(path),
+        content_hash=motion_hash(path, skeleton=skeleton),
         frames=common.n_frames,
         fps=common.fps,
     )
@@ -299,7 +313,13 @@ class LibraryIndex:
     def _dtw(self, code: ClipCode, ids: NDArray[np.int64]) -> NDArray[np.float64]:
         rows = np.searchsorted(self.bundle.ids, ids).astype(np.int64)
         store = self._sequence_store()
-        return self.params.rerank(store, code.sequence, rows, self.model.sequences.target_fps)
+        return self.params.rerank(
+            store,
+            code.sequence,
+            rows,
+            self.model.sequences.target_fps,
+            reliability=code.reliability,
+        )
 
     def _bag_matrix(self) -> NDArray[np.float64]:
         if self._bags is None:

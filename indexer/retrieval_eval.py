@@ -71,6 +71,7 @@ class EvalSettings:
     window_s: float = 0.8
     max_duration_ratio: float | None = 3.0
     squared: bool = True
+    weigh_reliability: bool = True
     baselines: bool = True
     seed: int = 0
 
@@ -124,7 +125,9 @@ def run_retrieval_eval(
         raise ValueError("cross-group evaluation needs a group column")
     groups = library.groups if cross_group else None
     start = time.perf_counter()
-    sequences = SequenceEncoder(n_components=settings.n_components)
+    sequences = SequenceEncoder(
+        n_components=settings.n_components, weigh_reliability=settings.weigh_reliability
+    )
     pyramid = (
         PyramidEncoder(
             n_atoms=settings.n_atoms,

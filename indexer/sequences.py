@@ -16,11 +16,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from indexer.features import FrameFeatures
+from indexer.weighted_steps import QueryReliability
 from mocap_common.estimator import Estimator
 from mocap_common.model_io import load_bundle, save_bundle
 from motion.normalise import NormalisedMotion
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+"""2 added ``weigh_reliability``; version 1 bundles still load, with it off (as they ranked)."""
 FloatArray = NDArray[np.float64]
 
 
@@ -55,6 +57,11 @@ class SequenceEncoder(Estimator):
         Weight of log(duration / 1 s) in the embedding.
     root_velocity, velocity_seconds
         See :class:`indexer.features.FrameFeatures`.
+    weigh_reliability : bool
+        Project a frame whose joints are not all measured (inferred, derived or interpolated:
+        :mod:`motion.reliability`) by weighted least squares, so that the basis fills the
+        unreliable joints in from the reliable ones; a fully measured frame is projected as
+        before. Bundles written before this parameter existed load with it off.
 
     Attributes
     ----------
@@ -71,6 +78,7 @@ class SequenceEncoder(Estimator):
         duration_weight: float = 10.0,
         root_velocity: bool = True,
         velocity_seconds: float = 0.1,
+        weigh_reliability: bool = True,
     ) -> None:
         self.n_components = n_components
         self.target_fps = target_fps
@@ -78,6 +86,7 @@ class SequenceEncoder(Estimator):
         self.duration_weight = duration_weight
         self.root_velocity = root_velocity
         self.velocity_seconds = velocity_seconds
+        self.weigh_reliability = weigh_reliability
 
     @property
     def features(self) -> FrameFeatures:
@@ -104,8 +113,37 @@ class SequenceEncoder(Estimator):
 
     def sequence(self, motion: NormalisedMotion) -> NDArray[np.float32]:
         """The DTW sequence of a clip, shape (n_frames at ``target_fps``, n_components)."""
-        projected = (self._frames(motion) - self.mean_) @ self.components_.T
+        centred = self._frames(motion) - self.mean_
+        projected = centred @ self.components_.T
+        if self.weigh_reliability:
+            weights = resample(self.features.weights(motion), motion.fps, self.target_fps)
+            partial = (weights < 1.0).any(axis=1)
+            if partial.any():
+                projected[partial] = self._weighted_projection(centred[partial], weights[partial])
         return np.ascontiguousarray(projected, dtype=np.float32)
+
+    def reliability(self, motion: NormalisedMotion) -> QueryReliability | None:
+        """The step-cost weights of a query whose joints are not all measured, else None.
+
+        See :class:`indexer.weighted_steps.QueryReliability`; None also when
+        ``weigh_reliability`` is off.
+        """
+        if not self.weigh_reliability:
+            return None
+        weights = resample(self.features.weights(motion), motion.fps, self.target_fps)
+        return QueryReliability.of(weights, self.components_)
+
+    def _weighted_projection(self, centred: FloatArray, weights: FloatArray) -> FloatArray:
+        """argmin_c ||W^½ (x − Cᵀc)|| per frame, for (n, d) frames and weights; (n, k) codes.
+
+        The weights are ≥ ``ABSENT_WEIGHT`` > 0 and the components orthonormal, so C W Cᵀ is
+        at least that times the identity: the system is always well conditioned.
+        """
+        C = self.components_
+        gram = np.einsum("kd,nd,ld->nkl", C, weights, C)
+        rhs = np.einsum("kd,nd->nk", C, weights * centred)
+        codes: FloatArray = np.linalg.solve(gram, rhs[..., None])[..., 0]
+        return codes
 
     def embed(self, sequence: NDArray[np.floating[Any]]) -> NDArray[np.float32]:
         """The first-stage vector of a sequence, shape (embedding_dim,)."""
@@ -138,8 +176,13 @@ class SequenceEncoder(Estimator):
 
     @classmethod
     def load(cls, path: str | Path) -> SequenceEncoder:
-        """Read a bundle written by :meth:`save`; refuses other formats and versions."""
-        meta, arrays = load_bundle(path, fmt="sequence-encoder", version=FORMAT_VERSION)
+        """Read a bundle written by :meth:`save`, or a version 1 one; refuses other versions."""
+        try:
+            meta, arrays = load_bundle(path, fmt="sequence-encoder", version=FORMAT_VERSION)
+        except ValueError:
+            meta, arrays = load_bundle(path, fmt="sequence-encoder", version=1)
+            # An index built before reliability weighting keeps ranking its queries as it did.
+            meta["params"] = {**meta["params"], "weigh_reliability": False}
         enc = cls(**meta["params"])
         enc.mean_ = np.asarray(arrays["mean"], dtype=np.float64)
         enc.components_ = np.asarray(arrays["components"], dtype=np.float64)

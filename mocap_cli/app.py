@@ -91,13 +91,14 @@ def describe(path: Path, *, skeleton: Path | None = None) -> dict[str, Any]:
     if "skeleton_file" in points.meta:
         info["skeleton_file"] = str(points.meta["skeleton_file"])
     common = map_to_common(points)
-    normalised = normalise(common, mode="frame")
+    normalised = normalise(common, mode="frame", report_tilt=True)
     info.update(
         units=normalised.transform.units,
         units_declared=common.units is not None,
         up_axis=normalised.transform.up.label,
         mapping=common.report.as_dict(),
         frames_with_missing_joints=int((~normalised.valid).sum()),
+        levelling=normalised.transform.levelling.as_dict(),
     )
     return info
 
@@ -107,7 +108,7 @@ def info(
     skeleton: SkeletonOption = None,
     as_json: JsonOption = False,
 ) -> None:
-    """Format, joints, frames, fps, units and up axis found, and the skeleton mapping.
+    """Format, joints, frames, fps, units, up axis and camera tilt found, and the mapping.
 
     AMC files are read with the ASF skeleton beside them, or with --skeleton.
     """
@@ -153,6 +154,9 @@ def _print_one(report: dict[str, Any]) -> None:
     ):
         if key in report:
             table.add_row(key, str(report[key]))
+    levelling = report.get("levelling")
+    if levelling is not None:
+        table.add_row("levelling", _levelling_text(levelling))
     mapping = report["mapping"]
     table.add_row(
         "mapping",
@@ -169,12 +173,31 @@ def _print_one(report: dict[str, Any]) -> None:
     console.print(table)
 
 
+def _levelling_text(levelling: dict[str, Any]) -> str:
+    """``tilt 9.6° (trunk, confidence 0.50): applied: levelled from trunk (sd 3.0°)``."""
+    if levelling["source"] == "none":
+        return str(levelling["note"])
+    return (
+        f"tilt {levelling['tilt_deg']:.1f}° ({levelling['source']}, confidence "
+        f"{levelling['confidence']:.2f}): {levelling['note']}"
+    )
+
+
 def _print_table(reports: list[dict[str, Any]]) -> None:
-    table = Table("file", "format", "joints", "frames", "fps", "units", "up", "mapping")
+    table = Table("file", "format", "joints", "frames", "fps", "units", "up", "tilt", "mapping")
     for r in reports:
         if "error" in r:
-            table.add_row(Path(r["file"]).name, f"[red]{r['error']}[/red]", "", "", "", "", "", "")
+            cells = ["", "", "", "", "", "", ""]
+            table.add_row(Path(r["file"]).name, f"[red]{r['error']}[/red]", *cells)
             continue
+        lev = r.get("levelling") or {}
+        tilt = (
+            "—"
+            if lev.get("source", "none") == "none"
+            else f"{lev['tilt_deg']:.1f}° {lev['source']}"
+        )
+        if lev.get("applied"):
+            tilt += " ✓"
         table.add_row(
             Path(r["file"]).name,
             r["format"],
@@ -183,6 +206,7 @@ def _print_table(reports: list[dict[str, Any]]) -> None:
             str(r["fps"]),
             r["units"],
             r["up_axis"],
+            tilt,
             f"{r['mapping']['table']} {r['mapping']['mapped']}/20",
         )
     console.print(table)

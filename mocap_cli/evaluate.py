@@ -15,12 +15,23 @@ from mocap_cli.common import (
     ClassColumnOption,
     FilterOption,
     FullJsonOption,
+    IndexOption,
     LabelsCsvOption,
     LibraryArgument,
 )
 from motion.normalise import Mode
 
 eval_app = typer.Typer(help="Evaluations (JSON on stdout, plots in --out).", no_args_is_help=True)
+
+LevelOption = Annotated[
+    bool | None,
+    typer.Option(
+        "--level/--no-level",
+        help="Level tilted cameras of the queries (default: Kinect input only, see "
+        "docs/retrieval.md)",
+        show_default=False,
+    ),
+]
 
 
 @eval_app.command("retrieval")
@@ -58,6 +69,13 @@ def retrieval(
     skip_unreadable: Annotated[
         bool, typer.Option(help="Leave out (and list) clips that cannot be read or normalised")
     ] = True,
+    level: LevelOption = None,
+    weigh_reliability: Annotated[
+        bool,
+        typer.Option(
+            help="Count inferred, derived and interpolated joints less (docs/retrieval.md)"
+        ),
+    ] = True,
 ) -> None:
     """Leave-one-out retrieval over a labelled library, with baselines, as JSON."""
     from indexer.library import load_labelled, parse_filters
@@ -82,6 +100,7 @@ def retrieval(
         squared=squared,
         max_duration_ratio=duration_ratio or None,
         baselines=baselines,
+        weigh_reliability=weigh_reliability,
     )
     library = load_labelled(
         src,
@@ -91,6 +110,7 @@ def retrieval(
         filters=parse_filters(filter_ or []),
         mode=cast(Mode, mode),
         skip_unreadable=skip_unreadable,
+        level=level,
     )
     result = run_retrieval_eval(
         library, settings=settings, cross_group=cross_group is not None, out_dir=out
@@ -103,6 +123,78 @@ def retrieval(
         printed = {k: result[k] for k in PRINTED_KEYS if k in result}
         if "baselines" in result:
             printed["baselines"] = result["baselines"]
+    sys.stdout.write(json.dumps(printed, indent=2) + "\n")
+
+
+@eval_app.command("cross")
+def cross(
+    queries: Annotated[Path, typer.Argument(help="Folder of query recordings (or their CSV)")],
+    queries_labels: Annotated[
+        Path | None, typer.Option(help="Labels CSV of the queries (a 'file' column)")
+    ] = None,
+    label_column: Annotated[str, typer.Option(help="The class column of --queries-labels")] = (
+        "label"
+    ),
+    index: IndexOption = Path("index"),
+    map_csv: Annotated[
+        Path | None,
+        typer.Option(
+            "--map", help="CSV rows query_label,library_label; unmapped classes are skipped"
+        ),
+    ] = None,
+    group: Annotated[
+        list[str] | None,
+        typer.Option(help="NAME=label,label: also report the share of top-1 results in the set"),
+    ] = None,
+    filter_: FilterOption = None,
+    method: Annotated[str, typer.Option(help="Ranking method (see docs/retrieval.md)")] = (
+        "embed+band-dtw"
+    ),
+    baselines: Annotated[bool, typer.Option(help="Also run DTW on the same pairs")] = True,
+    level: LevelOption = None,
+    out: Annotated[Path | None, typer.Option(help="Folder for cross.json and cross.png")] = None,
+    as_json: FullJsonOption = False,
+) -> None:
+    """Labelled queries from one set against an index built from another, with DTW beside."""
+    from indexer.cross_eval import CROSS_JSON, parse_groups, read_label_map, run_cross_eval
+    from indexer.library import load_labelled, parse_filters
+    from indexer.methods import METHODS
+
+    if method not in METHODS:
+        raise typer.BadParameter(f"unknown method {method!r}; known: {', '.join(METHODS)}")
+    try:
+        groups = parse_groups(group or [])
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc)) from exc
+    label_map = read_label_map(map_csv) if map_csv is not None else None
+    library = load_labelled(
+        queries,
+        queries_labels,
+        label_column=label_column,
+        filters=parse_filters(filter_ or []),
+        skip_unreadable=True,
+        level=level,
+    )
+    result = run_cross_eval(
+        library,
+        index,
+        label_map=label_map,
+        groups=groups,
+        method=cast(Any, method),
+        baselines=baselines,
+        out_dir=out,
+    )
+    result["level"] = "auto" if level is None else ("on" if level else "off")
+    mapped = [
+        m
+        for m, lab in zip(library.motions, library.labels, strict=True)
+        if label_map is None or lab in label_map
+    ]
+    result["levelled_queries"] = sum(m.transform.levelling.applied for m in mapped)
+    result["unreadable"] = [{"file": str(p), "reason": why} for p, why in library.skipped]
+    if out is not None:
+        (out / CROSS_JSON).write_text(json.dumps(result, indent=2))
+    printed = result if as_json else {k: v for k, v in result.items() if k != "per_query"}
     sys.stdout.write(json.dumps(printed, indent=2) + "\n")
 
 

@@ -104,6 +104,8 @@ class CommonMotion:
     units : str or None
         Units the source declared, if any.
     report : MappingReport
+    floor : ndarray of shape (4,), optional
+        The Kinect SDK's floor clip plane (``a·x + b·y + c·z + d = 0``, source axes), if any.
     """
 
     positions: FloatArray
@@ -111,6 +113,8 @@ class CommonMotion:
     tracking: NDArray[np.int8]
     units: str | None
     report: MappingReport
+    floor: FloatArray | None = None
+    """The sensor's floor clip plane ``[a, b, c, d]`` in the source's axes, when it sent one."""
 
     @property
     def n_frames(self) -> int:
@@ -356,5 +360,19 @@ def map_to_common(points: PointMotion, *, table: MappingTable | str | None = Non
         )
     positions, tracking = _gather(points, chosen)
     return CommonMotion(
-        positions=positions, fps=points.fps, tracking=tracking, units=points.units, report=report
+        positions=positions,
+        fps=points.fps,
+        tracking=tracking,
+        units=points.units,
+        report=report,
+        floor=floor_of(points),
     )
+
+
+def floor_of(points: PointMotion) -> FloatArray | None:
+    """The floor plane a reader left in ``meta["floor"]`` (shape (4,)), or None."""
+    floor = points.meta.get("floor")
+    if floor is None:
+        return None
+    plane = np.asarray(floor, dtype=np.float64).reshape(-1)
+    return plane if plane.shape == (4,) and np.all(np.isfinite(plane)) else None

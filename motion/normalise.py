@@ -1,8 +1,10 @@
 """Normalisation onto the common space (SPEC §0; thesis eq. 3.2–3.3 and §5.1).
 
 Steps, in order: fill missing joints; convert to Y-up centimetres (units and up axis detected
-unless given); mirror a left-handed source if asked; retarget to the canonical bone lengths walking
-from the root; remove the root translation and the rotation about the vertical axis, either
+unless given); mirror a left-handed source if asked; level a tilted Kinect camera
+(:mod:`motion.levelling`, a small rotation after the up axis; see ``level``); retarget to the
+canonical bone lengths walking from the root; remove the root translation and the rotation
+about the vertical axis, either
 
 - per **frame**: every pose root-centred and facing +Z (what posture correction needs), or
 - per **clip**: the first frame's root position and facing removed from every frame; joints are
@@ -14,7 +16,7 @@ The applied transform is kept, so a result can be mapped back to the source's sp
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
@@ -23,6 +25,7 @@ from numpy.typing import NDArray
 from motion import skeleton
 from motion.clip import FloatArray
 from motion.errors import NormalisationError
+from motion.levelling import Levelling, estimate_levelling
 from motion.limits import MAX_FPS, MIN_FPS
 from motion.mapping import CommonMotion
 from motion.units import CM_PER_UNIT, UpAxis, detect_units, detect_up_axis, unit_name
@@ -33,11 +36,15 @@ _DEGENERATE = 1e-6
 # Far beyond any capture volume in any unit (10⁹ mm is 1,000 km), and far below where squaring
 # a coordinate overflows: larger values are a broken file, refused before they turn into ∞.
 MAX_ABS_COORDINATE = 1e9
+KINECT_TABLES = frozenset({"kinect_v1", "kinect_v2", "msr_action3d"})
+"""Mapping tables of depth-sensor skeletons: the sources whose camera may be tilted."""
+LEVEL_KINECT_BY_DEFAULT = False
+"""Whether ``normalise(level=None)`` levels Kinect input (measured in ``docs/retrieval.md``)."""
 
 
 @dataclass(frozen=True)
 class NormalisationTransform:
-    """What normalisation applied; ``world = R_up⁻¹ · M · (Ry(yaw_t) · p + origin_t) / scale``.
+    """What normalisation applied: ``world = R_up⁻¹ M L⁻¹ (Ry(yaw_t) p + origin_t) / scale``.
 
     Attributes
     ----------
@@ -51,7 +58,9 @@ class NormalisationTransform:
     yaw : ndarray of shape (n_frames,)
         Facing angle removed per frame (radians about +Y; constant in clip mode).
     origin : ndarray of shape (n_frames, 3)
-        Root position removed per frame, in Y-up centimetres.
+        Root position removed per frame, in the levelled Y-up centimetres.
+    levelling : Levelling
+        The tilt found and whether its rotation L was applied (L is the identity otherwise).
     """
 
     units: str
@@ -60,10 +69,13 @@ class NormalisationTransform:
     mirrored: bool
     yaw: FloatArray
     origin: FloatArray
+    levelling: Levelling = field(default_factory=Levelling)
 
     def to_source(self, positions: FloatArray) -> FloatArray:
         """Map normalised positions of shape (n_frames, n_points, 3) back to source space."""
         world = _rotate_yaw(positions, self.yaw) + self.origin[:, None, :]
+        if self.levelling.applied:
+            world = world @ self.levelling.rotation
         if self.mirrored:
             world = world * np.array([-1.0, 1.0, 1.0])
         return np.asarray(world @ self.up.rotation / self.scale, dtype=np.float64)
@@ -244,6 +256,60 @@ def _initial_facing(yaw: FloatArray, fps: float, window_s: float) -> float:
     return float(np.arctan2(np.sin(head).mean(), np.cos(head).mean()))
 
 
+def is_kinect(motion: CommonMotion) -> bool:
+    """Whether a motion comes from a depth sensor (its table, or a floor plane it carries)."""
+    return motion.report.table in KINECT_TABLES or motion.floor is not None
+
+
+def _levelling(
+    motion: CommonMotion,
+    y_up: FloatArray,
+    missing: NDArray[np.bool_],
+    up: UpAxis,
+    mirrored: bool,
+    level: bool | None,
+    report_tilt: bool,
+) -> Levelling:
+    """The levelling estimate, and whether to apply it (``level``; None: the source's default).
+
+    The estimate costs about as much as the rest of normalisation (15 ms of 26 ms on a short
+    Bandai-Namco clip), so it is skipped when it could not be applied, unless ``report_tilt``.
+    """
+    kinect = is_kinect(motion)
+    could_apply = level is True or (
+        level is None and (motion.floor is not None or (LEVEL_KINECT_BY_DEFAULT and kinect))
+    )
+    if not (could_apply or report_tilt):
+        why = (
+            "levelling switched off"
+            if level is False
+            else ("off by default for Kinect input" if kinect else "not Kinect input (kept level)")
+        )
+        return Levelling(note=f"not estimated: {why}")
+    normal = None
+    if motion.floor is not None:
+        normal = up.rotation @ np.asarray(motion.floor[:3], dtype=np.float64)
+        if mirrored:
+            normal = normal * np.array([-1.0, 1.0, 1.0])
+    try:
+        found = estimate_levelling(y_up, missing=missing, floor_normal=normal)
+    except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:  # never fail a read
+        found = Levelling(note=f"no usable floor: the estimate failed ({exc})")
+    # The sensor's own floor plane is applied by default; an estimate only when measured to help.
+    default = found.source == "floor-plane" or (LEVEL_KINECT_BY_DEFAULT and kinect)
+    wanted = default if level is None else level
+    if not found.applied:
+        return found
+    if not wanted:
+        why = (
+            "levelling switched off"
+            if level is False
+            else ("off by default for Kinect input" if kinect else "not Kinect input (kept level)")
+        )
+        return found.not_applied(f"not applied: {why}")
+    return found
+
+
 def normalise(
     motion: CommonMotion,
     *,
@@ -252,6 +318,8 @@ def normalise(
     up_axis: UpAxis | None = None,
     mirror: bool = False,
     facing_window_s: float = 0.0,
+    level: bool | None = None,
+    report_tilt: bool = False,
 ) -> NormalisedMotion:
     """Bring a mapped motion into the common space.
 
@@ -271,6 +339,16 @@ def normalise(
     mirror : bool
         Negate X first, for a left-handed source (not detected: a body's own cues, such as
         where the feet point, proved unreliable on real takes).
+    level : bool, optional
+        Level a tilted camera (:func:`motion.levelling.estimate_levelling`: the sensor's floor
+        plane, else the feet's support plane and the body axis). None: a floor plane the sensor
+        sent is applied; an estimate only for Kinect input and only when
+        :data:`LEVEL_KINECT_BY_DEFAULT`. True: any source; False: never. An
+        estimate that is not confident enough is never applied. What was found is in
+        ``transform.levelling``.
+    report_tilt : bool
+        Estimate the tilt even where it will not be applied (``mocap info``), so that
+        ``transform.levelling`` reports it; otherwise it is estimated only where it may be.
 
     Raises
     ------
@@ -295,6 +373,9 @@ def normalise(
     mirrored = mirror
     if mirrored:
         y_up = y_up * np.array([-1.0, 1.0, 1.0])
+    levelling = _levelling(motion, y_up, missing, up, mirrored, level, report_tilt)
+    if levelling.applied:
+        y_up = y_up @ levelling.rotation.T
     body = retarget(y_up)
     root = body[:, skeleton.ROOT].copy()
     yaw = facing_yaw(body)
@@ -307,7 +388,13 @@ def normalise(
     # world = Ry(yaw_t)·relative_t + root_t in both modes, so the origin is the root itself.
     origin = root
     transform = NormalisationTransform(
-        units=unit, scale=scale, up=up, mirrored=mirrored, yaw=yaw, origin=origin
+        units=unit,
+        scale=scale,
+        up=up,
+        mirrored=mirrored,
+        yaw=yaw,
+        origin=origin,
+        levelling=levelling,
     )
     return NormalisedMotion(
         positions=relative,

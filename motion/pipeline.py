@@ -52,7 +52,11 @@ def read_normalised(
     units: str | None = None,
     limits: ReadLimits = DEFAULT_LIMITS,
     skeleton: Source | AsfSkeleton | None = None,
+    level: bool | None = None,
 ) -> NormalisedMotion:
-    """Read, map and normalise in one step (see :func:`motion.normalise.normalise`)."""
+    """Read, map and normalise in one step (see :func:`motion.normalise.normalise`).
+
+    ``level``: level a tilted camera (None: the default for the source, see ``normalise``).
+    """
     common = read_common(source, name=name, fmt=fmt, table=table, limits=limits, skeleton=skeleton)
-    return normalise(common, mode=mode, units=units)
+    return normalise(common, mode=mode, units=units, level=level)

@@ -27,6 +27,18 @@ TrackingState = Annotated[int, Field(ge=0, le=2, strict=True)]
 
 _JOINT_COUNTS = (20, 25)
 
+FloorPlane = Annotated[
+    list[FiniteFloat],
+    Field(
+        min_length=4,
+        max_length=4,
+        description=(
+            "The Kinect SDK's floor clip plane [a, b, c, d]: a·x + b·y + c·z + d = 0 in camera "
+            "space and metres, the normal (a, b, c) pointing up; all zero: no floor found"
+        ),
+    ),
+]
+
 
 def _exactly_20_or_25(array_schema: dict[str, Any]) -> None:
     # minItems 20 / maxItems 25 would admit 21-24 joints.
@@ -73,6 +85,9 @@ class KinectFrame(BaseModel):
         description="Per joint: 0 not tracked, 1 inferred, 2 tracked; all 2 when absent",
         json_schema_extra=_tracking_schema,
     )
+    floor: FloorPlane | None = Field(
+        default=None, description="The floor clip plane at this frame, used to level the camera"
+    )
 
     @model_validator(mode="after")
     def _counts(self) -> KinectFrame:
@@ -97,6 +112,10 @@ class KinectRecording(BaseModel):
     )
     fps: FiniteFloat | None = Field(
         default=None, gt=0, description="Frames per second; by default 1 / median timestamp step"
+    )
+    floor: FloorPlane | None = Field(
+        default=None,
+        description="The floor clip plane of the recording (frames' own planes are then ignored)",
     )
 
     @field_validator("version", mode="before")

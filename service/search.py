@@ -106,14 +106,26 @@ def motion_from_upload(
 
 
 def motion_from_frames(
-    records: Sequence[dict[str, Any]], *, fps: float | None, limits: ReadLimits, name: str
+    records: Sequence[dict[str, Any]],
+    *,
+    fps: float | None,
+    limits: ReadLimits,
+    name: str,
+    floor: Sequence[float] | None = None,
 ) -> NormalisedMotion:
-    """Normalise Kinect frame records (the ``schemas/`` wire format)."""
+    """Normalise Kinect frame records (the ``schemas/`` wire format).
+
+    ``floor``: the sensor's floor clip plane ``[a, b, c, d]`` (the stream's ``hello``), if any.
+    """
     if len(records) > limits.max_frames:
         raise BadRequestError(f"{len(records)} frames; the limit is {limits.max_frames}")
     header: list[dict[str, Any]] = []
-    if fps is not None:
-        header = [{"format": "kinect-jsonl", "version": 1, "fps": fps}]
+    if fps is not None or floor is not None:
+        header = [{"format": "kinect-jsonl", "version": 1}]
+        if fps is not None:
+            header[0]["fps"] = fps
+        if floor is not None:
+            header[0]["floor"] = list(floor)
     motion: PointMotion = frames_from_records([*header, *records], name=name, limits=limits)
     return normalise(map_to_common(motion), mode="clip")
 

@@ -15,8 +15,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from motion.errors import MotionError
-from motion.formats.kinect_jsonl import validate_frame
+from motion.errors import MotionError, MotionFormatError
+from motion.formats.kinect_jsonl import parse_floor, validate_frame
 from motion.gestures import GestureRecogniser
 from service.errors import error_body
 
@@ -41,6 +41,8 @@ class SearchRequest:
     k: int
     method: str | None
     reason: str
+    floor: list[float] | None = None
+    """The floor clip plane of ``hello``, when the client sent one (frames may carry their own)."""
 
 
 @dataclass
@@ -64,6 +66,7 @@ class StreamSession:
     method: str | None = None
     name: str = "stream"
     skeleton: str | None = None
+    floor: list[float] | None = None
     frames: int = 0
     capturing: bool = False
     capture: list[Message] = field(default_factory=list)
@@ -120,7 +123,12 @@ class StreamSession:
             if skeleton not in ("kinect_v1", "kinect_v2"):
                 return [_error("BadMessage", "skeleton must be 'kinect_v1' or 'kinect_v2'")]
             self.skeleton = str(skeleton)
-        return [{"type": "hello", "fps": self.fps, "skeleton": self.skeleton}]
+        if "floor" in message:
+            try:
+                self.floor = parse_floor(message["floor"], _format_error, 1)
+            except MotionFormatError as exc:
+                return [_error("BadMessage", exc.reason)]
+        return [{"type": "hello", "fps": self.fps, "skeleton": self.skeleton, "floor": self.floor}]
 
     def _settings(self, message: Message) -> list[Message]:
         k = message.get("k", self.k)
@@ -238,7 +246,11 @@ class StreamSession:
                 "are needed for a search",
             }
             return [stopped, warning], None
-        return [stopped], SearchRequest(records, self.k, self.method, reason)
+        return [stopped], SearchRequest(records, self.k, self.method, reason, self.floor)
+
+
+def _format_error(reason: str, line: int) -> MotionFormatError:
+    return MotionFormatError(reason, file="hello", line=line)
 
 
 def _error(kind: str, detail: str) -> Message:

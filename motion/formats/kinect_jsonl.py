@@ -5,7 +5,10 @@ joints (Kinect v1 SDK order, :data:`motion.skeleton.JOINTS`) or 25 joints (Kinec
 :data:`KINECT_V2_JOINTS`), positions in metres and ``tracking`` optional (default: all tracked).
 The optional first line ``{"format": "kinect-jsonl", "version": 1, "skeleton": ..., "fps": ...}``
 fixes the skeleton and the frame rate; without it the joint count picks the skeleton and the frame
-rate is the inverse of the median timestamp step.
+rate is the inverse of the median timestamp step. An optional ``floor`` ``[a, b, c, d]`` (the
+Kinect SDK's floor clip plane, ``a·x + b·y + c·z + d = 0`` in camera space and metres, the normal
+pointing up), in the header or in frames, is kept in ``meta["floor"]`` for levelling
+(:mod:`motion.levelling`); an all-zero plane (the SDK found no floor) counts as none.
 
 Keys are checked strictly (an unknown key is an error, so a typo never passes silently). Every
 malformed input raises :class:`~motion.errors.MotionFormatError` with the file and the line (for
@@ -18,7 +21,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import TypeGuard
 
@@ -50,8 +53,8 @@ SKELETONS: dict[str, tuple[str, ...]] = {
 }
 _SKELETON_BY_COUNT = {len(joints): name for name, joints in SKELETONS.items()}
 
-HEADER_KEYS = frozenset({"format", "version", "skeleton", "fps"})
-FRAME_KEYS = frozenset({"timestamp", "joints", "tracking"})
+HEADER_KEYS = frozenset({"format", "version", "skeleton", "fps", "floor"})
+FRAME_KEYS = frozenset({"timestamp", "joints", "tracking", "floor"})
 TRACKING_STATES = (0, 1, 2)
 _UNIT_SCALE = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 
@@ -79,6 +82,8 @@ class _FrameBuilder:
         self.timestamps: list[float] = []
         self.joints: list[list[list[float]]] = []
         self.tracking: list[list[int]] = []
+        self.floor: list[float] | None = None
+        self.frame_floors: list[list[float]] = []
         self.seen_frame = False
         self.seen_header = False
 
@@ -123,6 +128,9 @@ class _FrameBuilder:
             if not _is_number(fps) or not _is_finite(fps) or fps <= 0:
                 raise self.error(f"fps must be a positive number, found {fps!r:.40}", line)
             self.fps = float(fps)
+        floor = parse_floor(record.get("floor"), self.error, line)
+        if floor is not None:
+            self.floor = floor
 
     def _frame(self, record: Mapping[str, object], line: int) -> None:
         unknown = sorted(map(str, set(record) - FRAME_KEYS))
@@ -136,6 +144,9 @@ class _FrameBuilder:
         timestamp = self._timestamp(record.get("timestamp"), line)
         joints = self._joints(record.get("joints"), line)
         tracking = self._tracking(record.get("tracking"), len(joints), line)
+        floor = parse_floor(record.get("floor"), self.error, line)
+        if floor is not None:
+            self.frame_floors.append(floor)
         self.timestamps.append(timestamp)
         self.joints.append(joints)
         self.tracking.append(tracking)
@@ -199,6 +210,10 @@ class _FrameBuilder:
         skeleton = self.skeleton or _SKELETON_BY_COUNT[len(self.joints[0])]
         timestamps = np.array(self.timestamps, dtype=np.float64)
         fps = self.fps if self.fps is not None else estimate_fps(timestamps)
+        meta: dict[str, object] = {"timestamps": timestamps}
+        floor = self.floor if self.floor is not None else combine_floors(self.frame_floors)
+        if floor is not None:
+            meta["floor"] = np.array(floor, dtype=np.float64)
         return PointMotion(
             names=list(SKELETONS[skeleton]),
             positions=np.array(self.joints, dtype=np.float64),
@@ -206,8 +221,48 @@ class _FrameBuilder:
             tracking=np.array(self.tracking, dtype=np.int8),
             skeleton=skeleton,
             units="m",
-            meta={"timestamps": timestamps},
+            meta=meta,
         )
+
+
+def parse_floor(
+    value: object, error: Callable[[str, int], MotionFormatError], line: int
+) -> list[float] | None:
+    """Check a ``floor`` value: None, or ``[a, b, c, d]`` of finite numbers.
+
+    Returns None for an absent value and for an all-zero normal (the SDK's "no floor found").
+
+    Raises
+    ------
+    MotionFormatError
+        (from ``error``) Anything else.
+    """
+    if value is None:
+        return None
+    if (
+        not isinstance(value, list)
+        or len(value) != 4
+        or not all(_is_number(v) and _is_finite(v) for v in value)
+    ):
+        raise error("'floor' must be [a, b, c, d]: 4 finite numbers (the floor clip plane)", line)
+    plane = [float(v) for v in value]
+    if math.hypot(*plane[:3]) < 1e-9:
+        return None
+    return plane
+
+
+def combine_floors(floors: list[list[float]]) -> list[float] | None:
+    """One plane from per-frame planes: the mean unit normal and the median offset."""
+    if not floors:
+        return None
+    planes = np.asarray(floors, dtype=np.float64)
+    normals = planes[:, :3] / np.linalg.norm(planes[:, :3], axis=1, keepdims=True)
+    offsets = planes[:, 3] / np.linalg.norm(planes[:, :3], axis=1)
+    mean = normals.mean(axis=0)
+    length = float(np.linalg.norm(mean))
+    if length < 1e-9:
+        return None
+    return [*(float(v) for v in mean / length), float(np.median(offsets))]
 
 
 def estimate_fps(timestamps: FloatArray, default: float = DEFAULT_FPS) -> float:
@@ -369,6 +424,14 @@ def format_kinect_jsonl(motion: PointMotion) -> str:
         "skeleton": skeleton,
         "fps": float(motion.fps),
     }
+    floor = motion.meta.get("floor")
+    if floor is not None:
+        plane = np.asarray(floor, dtype=np.float64).reshape(-1)
+        if plane.shape != (4,) or not np.all(np.isfinite(plane)):
+            raise ValueError("meta['floor'] must be 4 finite numbers [a, b, c, d]")
+        if scale != 1.0:
+            plane = np.append(plane[:3], plane[3] * scale)
+        header["floor"] = [float(v) for v in plane]
     out = [json.dumps(header, allow_nan=False)]
     for t, joints, states in zip(
         _timestamps_of(motion), positions.tolist(), tracking.tolist(), strict=True

@@ -207,7 +207,7 @@ class _Connection:
 def _search(index: Any, request: SearchRequest, state: AppState) -> dict[str, Any]:
     limits = search_service.query_limits(state.settings)
     motion = search_service.motion_from_frames(
-        request.records, fps=None, limits=limits, name="capture"
+        request.records, fps=None, limits=limits, name="capture", floor=request.floor
     )
     return search_service.run_search(
         index=index,

@@ -7,17 +7,21 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from indexer.bundle import IndexBundle
+from indexer.bundle import IndexBundle, hash_file
 from indexer.catalog import ClipFilter
 from indexer.errors import CorruptBundleError, QueryTooShortError
 from indexer.library_index import (
     LibraryIndex,
     add_to_index,
     load_clip,
+    motion_hash,
     remove_from_index,
 )
 from indexer.methods import METHODS
-from motion.sample_data import generate_library
+from motion.formats.asf_amc import DEFAULT_FPS, write_asf_amc
+from motion.formats.bvh import write_bvh
+from motion.sample_data import generate_clip, generate_library
+from tests.support.asf_amc import at_rate
 
 
 def test_every_method_finds_the_query_clip_first(built: tuple[Path, Path]) -> None:
@@ -99,3 +103,19 @@ def test_a_one_frame_query_is_a_typed_error(built: tuple[Path, Path]) -> None:
     with LibraryIndex(index) as library, pytest.raises(QueryTooShortError):
         library.search(one, k=3, method="stpm")
     assert np.isfinite(query.positions).all()
+
+
+def test_one_amc_under_two_skeletons_is_two_motions(tmp_path: Path) -> None:
+    """The content hash of an AMC covers its ASF: the same frames under another skeleton file
+    are not a duplicate of the first."""
+    clip = at_rate(generate_clip("walk", np.random.default_rng(1)), DEFAULT_FPS)
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    asf, amc = write_asf_amc(clip, tmp_path / "a" / "w.asf", tmp_path / "a" / "w_01.amc")
+    other, _ = write_asf_amc(clip, tmp_path / "b" / "w.asf", tmp_path / "b" / "w_01.amc", units="m")
+    first = load_clip(amc)
+    assert first.content_hash == motion_hash(amc, skeleton=asf) != hash_file(amc)
+    assert load_clip(amc, skeleton=other).content_hash != first.content_hash
+    bvh = tmp_path / "w.bvh"
+    write_bvh(clip, bvh)
+    assert load_clip(bvh).content_hash == hash_file(bvh)

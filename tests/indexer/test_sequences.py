@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+import json
 from pathlib import Path
 
 import numpy as np
@@ -9,6 +11,8 @@ import pytest
 from sklearn.base import clone
 
 from indexer.sequences import SequenceEncoder, resample
+from motion import skeleton
+from motion.normalise import NormalisedMotion
 from motion.pipeline import read_normalised
 from motion.sample_data import generate_library
 
@@ -60,3 +64,52 @@ def test_save_load_round_trip(motions: list, tmp_path: Path) -> None:
 def test_clone_keeps_the_parameters() -> None:
     enc = SequenceEncoder(n_components=8, target_fps=10.0, n_keyframes=8, root_velocity=False)
     assert clone(enc).get_params() == enc.get_params()
+
+
+def _with_inferred(motion: NormalisedMotion, joints: list[int]) -> NormalisedMotion:
+    tracking = motion.tracking.copy()
+    tracking[:, joints] = 1
+    return dataclasses.replace(motion, tracking=tracking)
+
+
+def test_a_fully_measured_motion_is_projected_as_before(motions: list) -> None:
+    enc = SequenceEncoder().fit(motions)
+    plain = clone(enc).set_params(weigh_reliability=False)
+    plain.mean_, plain.components_ = enc.mean_, enc.components_
+    np.testing.assert_array_equal(enc.sequence(motions[0]), plain.sequence(motions[0]))
+    assert enc.reliability(motions[0]) is None
+
+
+def test_inferred_joints_pull_the_codes_less(motions: list) -> None:
+    """Weighted projection: the codes lean towards the measured joints (the step cost does the
+    rest: tests/indexer/test_weighted_steps.py)."""
+    enc = SequenceEncoder().fit(motions)
+    legs = [skeleton.INDEX[n] for n in ("KneeLeft", "AnkleLeft", "FootLeft")]
+    clean = motions[0]
+    broken = dataclasses.replace(clean, positions=clean.positions.copy())
+    broken.positions[:, legs] = 0.0  # the sensor snapped the leg to the pelvis
+    truth = enc.sequence(clean)
+    plain = clone(enc).set_params(weigh_reliability=False)
+    plain.mean_, plain.components_ = enc.mean_, enc.components_
+    weighted_error = np.linalg.norm(enc.sequence(_with_inferred(broken, legs)) - truth)
+    plain_error = np.linalg.norm(plain.sequence(broken) - truth)
+    assert weighted_error < plain_error
+    reliability = enc.reliability(_with_inferred(broken, legs))
+    assert reliability is not None and reliability.basis.shape == (24, 9)
+
+
+def test_an_index_built_before_reliability_weighting_keeps_its_ranking(
+    motions: list, tmp_path: Path
+) -> None:
+    path = SequenceEncoder().fit(motions).save(tmp_path / "seq.npz")
+    with np.load(path) as data:
+        arrays = dict(data)
+    meta = json.loads(str(arrays.pop("meta")))
+    del meta["params"]["weigh_reliability"]
+    meta["version"] = 1  # what the index builds of 2026-12-17 wrote
+    np.savez(path, meta=json.dumps(meta), **arrays)
+    assert SequenceEncoder.load(path).weigh_reliability is False
+    meta["version"] = 3
+    np.savez(path, meta=json.dumps(meta), **arrays)
+    with pytest.raises(ValueError, match="version 3"):
+        SequenceEncoder.load(path)

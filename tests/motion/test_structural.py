@@ -27,6 +27,7 @@ from motion.kinematics import forward_kinematics
 from motion.mapping import CommonMotion, map_to_common
 from motion.sample_data import CLASSES, generate_clip
 from motion.structural import map_structure, map_structure_any
+from tests.support.rigs import Rig
 
 CM_PER = {"cm": 1.0, "mm": 0.1, "m": 100.0, "inch": 2.54}
 TOLERANCE_CM = 3.0
@@ -40,60 +41,7 @@ class Case:
     changes: list[str]
 
 
-class _Rig:
-    """A point skeleton being edited: names, parents, positions (frames) and rest pose."""
-
-    def __init__(self, points: PointMotion) -> None:
-        assert points.parents is not None
-        self.names = list(points.names)
-        self.parents = list(points.parents)
-        self.frames = [points.positions[:, i] for i in range(len(self.names))]
-        rest = points.meta["rest"]
-        assert isinstance(rest, np.ndarray)
-        self.rest = [rest[i] for i in range(len(self.names))]
-
-    def index(self, name: str) -> int:
-        return self.names.index(name)
-
-    def add(self, name: str, parent: int, frames: np.ndarray, rest: np.ndarray) -> int:
-        self.names.append(name)
-        self.parents.append(parent)
-        self.frames.append(frames)
-        self.rest.append(rest)
-        return len(self.names) - 1
-
-    def insert_between(self, child: int, name: str, t: float) -> None:
-        parent = self.parents[child]
-        new = self.add(
-            name,
-            parent,
-            (1 - t) * self.frames[parent] + t * self.frames[child],
-            (1 - t) * self.rest[parent] + t * self.rest[child],
-        )
-        self.parents[child] = new
-
-    def remove(self, victim: int) -> None:
-        for i, p in enumerate(self.parents):
-            if p == victim:
-                self.parents[i] = self.parents[victim]
-        keep = [i for i in range(len(self.names)) if i != victim]
-        remap = {old: new for new, old in enumerate(keep)}
-        self.parents = [remap.get(self.parents[i], -1) for i in keep]
-        self.names = [self.names[i] for i in keep]
-        self.frames = [self.frames[i] for i in keep]
-        self.rest = [self.rest[i] for i in keep]
-
-    def points(self, fps: float) -> PointMotion:
-        return PointMotion(
-            names=self.names,
-            positions=np.stack(self.frames, axis=1),
-            fps=fps,
-            parents=self.parents,
-            meta={"rest": np.stack(self.rest)},
-        )
-
-
-def _fingers(rig: _Rig, side: str, rng: np.random.Generator) -> np.ndarray:
+def _fingers(rig: Rig, side: str, rng: np.random.Generator) -> np.ndarray:
     """Five three-joint fingers on the hand; returns the middle finger's base (the truth)."""
     wrist, tip = rig.index(f"hand_{side}"), rig.index(f"hand_{side}/End")
     along = rig.frames[tip] - rig.frames[wrist]
@@ -119,7 +67,7 @@ def make_case(seed: int) -> Case:
     clip = generate_clip(CLASSES[seed % len(CLASSES)], rng)
     original = forward_kinematics(clip)
     truth = map_to_common(original).positions.copy()
-    rig = _Rig(original)
+    rig = Rig(original)
     changes: list[str] = []
     if rng.random() < 0.5:
         changes.append("twists")
@@ -181,14 +129,14 @@ def make_case(seed: int) -> Case:
     return Case(points=points, truth=truth, cm_per_unit=CM_PER[unit], changes=changes)
 
 
-def _shorten(rig: _Rig, leaf: int, fraction: float) -> None:
+def _shorten(rig: Rig, leaf: int, fraction: float) -> None:
     """Move a leaf towards its parent: a chain that ends early, with a short End Site."""
     parent = rig.parents[leaf]
     for store in (rig.frames, rig.rest):
         store[leaf] = store[parent] + fraction * (store[leaf] - store[parent])
 
 
-def _subtree(rig: _Rig, top: int) -> list[int]:
+def _subtree(rig: Rig, top: int) -> list[int]:
     out, stack = [], [top]
     while stack:
         node = stack.pop()
@@ -223,7 +171,7 @@ def test_the_untouched_sample_skeleton_agrees_with_its_table() -> None:
 
 
 def test_cut_chains_are_derived_and_flagged() -> None:
-    rig = _Rig(forward_kinematics(generate_clip("walk", np.random.default_rng(4))))
+    rig = Rig(forward_kinematics(generate_clip("walk", np.random.default_rng(4))))
     for name in ("hand_l/End", "hand_r/End", "neck_01"):
         rig.remove(rig.index(name))
     rig.names = [f"j{i}" for i in range(len(rig.names))]
@@ -268,7 +216,7 @@ def test_a_thousand_renamed_and_reshaped_skeletons() -> None:
 
 @pytest.mark.parametrize("drop", ["a leg", "an arm and a leg"])
 def test_what_is_not_a_humanoid_is_refused_with_the_reason(drop: str) -> None:
-    rig = _Rig(forward_kinematics(generate_clip("walk", np.random.default_rng(1))))
+    rig = Rig(forward_kinematics(generate_clip("walk", np.random.default_rng(1))))
     for root in ["thigh_l"] + (["upperarm_r"] if drop != "a leg" else []):
         for i in sorted(_subtree(rig, rig.index(root)), reverse=True):
             rig.remove(i)
@@ -310,7 +258,7 @@ def test_any_hierarchy_maps_completely_or_fails_with_a_mapping_error(points: Poi
 def test_mangled_humanoids_map_or_fail_with_a_mapping_error(
     seed: int, drop: int, extra: int
 ) -> None:
-    rig = _Rig(forward_kinematics(generate_clip("walk", np.random.default_rng(seed))))
+    rig = Rig(forward_kinematics(generate_clip("walk", np.random.default_rng(seed))))
     rig.remove(drop % len(rig.names))
     host = extra % len(rig.names)
     rig.add("prop", host, rig.frames[host] + 50.0, rig.rest[host] + 50.0)

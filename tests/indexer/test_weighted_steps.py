@@ -1,0 +1,102 @@
+"""Step costs that count a query's unreliable features less (indexer/weighted_steps.py)."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from indexer.band_dtw import SequenceStore, band_dtw
+from indexer.library_index import LibraryIndex
+from indexer.weighted_steps import QueryReliability
+from motion import skeleton
+from motion.formats.bvh import read_bvh
+from motion.kinematics import forward_kinematics
+from motion.mapping import map_to_common
+from motion.normalise import normalise
+from motion.pipeline import read_common
+from tests.support.rigs import Rig
+
+
+@pytest.mark.parametrize("squared", [True, False])
+@pytest.mark.parametrize("seed", range(5))
+def test_the_extension_equals_weighted_dtw_in_feature_space(seed: int, squared: bool) -> None:
+    rng = np.random.default_rng(seed)
+    k, dims = 5, 12
+    components = np.linalg.qr(rng.normal(size=(dims, k)))[0].T  # orthonormal rows
+    query = rng.normal(size=(7, k))
+    library = [rng.normal(size=(int(m), k)) for m in rng.integers(3, 15, size=4)]
+    weights = np.ones((7, dims))
+    weights[:, rng.choice(dims, size=4, replace=False)] = rng.uniform(0.05, 1.0, size=(7, 4))
+    reliability = QueryReliability.of(weights, components)
+    assert reliability is not None
+    got = reliability.distances(SequenceStore(library), query, None, window=2, squared=squared)
+    expected = [
+        band_dtw(query @ components, b @ components, 2, squared=squared, weights=weights)
+        for b in library
+    ]
+    np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-12)
+
+
+def test_a_fully_measured_query_needs_no_weights() -> None:
+    assert QueryReliability.of(np.ones((4, 6)), np.eye(6)[:3]) is None
+
+
+LEGS = [
+    skeleton.INDEX[n]
+    for n in ("KneeLeft", "AnkleLeft", "FootLeft", "KneeRight", "AnkleRight", "FootRight")
+]
+
+
+def _top1_with_lost_legs(lib: Path, index: Path, *, weigh: bool) -> float:
+    """Top-1 accuracy of every clip as a query whose legs the sensor lost (snapped to the
+    pelvis, as Kinect v1 does when they leave the view, and marked inferred)."""
+    right = 0
+    files = sorted(lib.glob("*.bvh"))
+    with LibraryIndex(index) as library:
+        library.model.sequences.weigh_reliability = weigh
+        labels = {
+            Path(h.source_path).name: h.label
+            for h in library.search(normalise(read_common(files[0])), k=len(files))[0]
+        }
+        for path in files:
+            common = read_common(path)
+            positions, tracking = common.positions.copy(), common.tracking.copy()
+            positions[:, LEGS] = positions[:, [skeleton.ROOT]]
+            tracking[:, LEGS] = 1
+            query = normalise(dataclasses.replace(common, positions=positions, tracking=tracking))
+            hits, _ = library.search(query, k=2)
+            top = next(h for h in hits if Path(h.source_path).name != path.name)
+            right += top.label == labels[path.name]
+    return right / len(files)
+
+
+def test_legs_the_sensor_lost_do_not_decide_the_class(built: tuple[Path, Path]) -> None:
+    lib, index = built
+    weighted = _top1_with_lost_legs(lib, index, weigh=True)
+    unweighted = _top1_with_lost_legs(lib, index, weigh=False)
+    assert weighted >= 0.9  # measured 0.96
+    assert unweighted <= 0.5  # measured 0.33: without the weights, the lost legs decide
+
+
+def test_derived_joints_of_a_cut_skeleton_count_less_and_it_finds_its_clip(
+    built: tuple[Path, Path],
+) -> None:
+    """Issue 12: a rig whose hands end at the wrist and whose names say nothing."""
+    lib, index = built
+    rig = Rig(forward_kinematics(read_bvh(lib / "wave_02.bvh")))
+    for name in ("hand_l/End", "hand_r/End"):
+        rig.remove(rig.index(name))
+    rig.names = [f"j{i}" for i in range(len(rig.names))]
+    common = map_to_common(rig.points(read_bvh(lib / "wave_02.bvh").fps))
+    assert common.report.as_dict()["derived"] == ["HandLeft", "HandRight"]
+    query = normalise(common)
+    with LibraryIndex(index) as library:
+        reliability = library.model.sequences.reliability(query)
+        hits, _ = library.search(query, k=3)
+    assert reliability is not None
+    hands = [skeleton.INDEX["HandLeft"], skeleton.INDEX["HandRight"]]
+    assert reliability.basis.shape[1] == 3 * len(hands)  # their coordinates, nothing else
+    assert hits[0].source_path.endswith("wave_02.bvh")
