@@ -1,7 +1,8 @@
 # The two README commands: `make demo` (set up, build the sample library and its index, create
-# an API key and serve them) and `make test` (the self-contained tests). `make test-data` runs
-# the real-data tier.
+# an API key and serve them; `make demo PORT=8080` for another port) and `make test` (the
+# self-contained tests). `make test-data` runs the real-data tier.
 PYTHON ?= python3
+PORT ?= 8000
 VENV := .venv
 BIN := $(VENV)/bin
 SAMPLE := var/sample
@@ -21,8 +22,8 @@ demo: demo-library
 	@test -s var/demo-key || $(BIN)/mocap keys create --name demo --scope search \
 		--scope ingest --scope jobs --scope admin --token-file var/demo-key > /dev/null
 	@echo "API key (also in var/demo-key): $$(cat var/demo-key)"
-	@echo "serving http://127.0.0.1:8000 (Ctrl-C stops); try the curl search in the README"
-	$(BIN)/mocap serve --index $(INDEX) --port 8000
+	@echo "serving http://127.0.0.1:$(PORT) (Ctrl-C stops); try the curl search in the README"
+	$(BIN)/mocap serve --index $(INDEX) --port $(PORT)
 
 demo-library: setup
 	$(BIN)/mocap sample-data $(SAMPLE) --clips-per-class 6 --seed 0

@@ -6,14 +6,21 @@ timestamps. Every message from the server is printed to stdout as one JSON line.
 
 Examples
 --------
-Replay an MSR Action3D recording as a capture-by-clap query and wait for the results::
+Run it with the project's environment (``.venv/bin/python``, or ``python`` once ``.venv`` is
+activated): it imports the project and ``msgpack``. Replay an MSR Action3D recording as a
+capture-by-clap query and wait for the results::
 
-    python examples/kinect_bridge.py a05_s01_e01_skeleton3D.txt --clap-around \\
+    .venv/bin/python examples/kinect_bridge.py a05_s01_e01_skeleton3D.txt --clap-around \\
         --api-key KEY --until-results
 
 Replay two recordings as fast as possible, as msgpack binary frames::
 
-    python examples/kinect_bridge.py walk.jsonl wave.jsonl --no-realtime --msgpack
+    .venv/bin/python examples/kinect_bridge.py walk.jsonl wave.jsonl --no-realtime --msgpack
+
+After the last frame it reads on for ``--drain`` seconds (default 1), whatever arrives, results
+included; with ``--until-results`` it stops once the results are in and, when the server
+corrects frames, every frame sent has come back ``corrected`` (waiting at most ``--drain``
+seconds for those).
 
 Protocol (client → server): ``{"type": "frame", "timestamp": s, "joints": [[x, y, z], ...],
 "tracking": [0|1|2, ...]}`` (the frame line of ``schemas/README.md`` plus ``"type"``), as JSON
@@ -260,12 +267,26 @@ class ReplayOptions:
 
 
 class _Printer:
-    """Prints each server message as a JSON line; remembers whether results arrived."""
+    """Prints each server message as a JSON line; remembers whether results arrived, and how
+    many frames came back corrected (when the server corrects them: ``ready.correction``)."""
 
     def __init__(self, out: IO[str]) -> None:
         self.out = out
         self.results = asyncio.Event()
         self.count = 0
+        self.correcting = False
+        self.corrected = 0
+        self.expected: int | None = None
+        self.all_corrected = asyncio.Event()
+
+    def expect(self, frames: int) -> None:
+        """``frames`` were sent: once as many came back corrected, :attr:`all_corrected` is set."""
+        self.expected = frames
+        self._check()
+
+    def _check(self) -> None:
+        if self.expected is not None and self.corrected >= self.expected:
+            self.all_corrected.set()
 
     def show(self, data: str | bytes) -> None:
         try:
@@ -275,8 +296,16 @@ class _Printer:
             message = {"type": "undecodable", "data": text[:200]}
         self.count += 1
         print(json.dumps(message, default=str), file=self.out, flush=True)
-        if isinstance(message, dict) and message.get("type") == "results":
+        if not isinstance(message, dict):
+            return
+        kind = message.get("type")
+        if kind == "results":
             self.results.set()
+        elif kind == "ready":
+            self.correcting = bool(message.get("correction"))
+        elif kind == "corrected":
+            self.corrected += 1
+            self._check()
 
 
 async def _receive(ws: ClientConnection, printer: _Printer) -> None:
@@ -305,19 +334,23 @@ async def _settle(task: asyncio.Task[None], timeout: float = 1.0) -> None:
 
 async def _send_frames(
     ws: ClientConnection, frames: Sequence[dict[str, Any]], opts: ReplayOptions, printer: _Printer
-) -> None:
+) -> int:
+    """Send the frames (paced unless ``opts.realtime`` is off); returns how many were sent."""
     loop = asyncio.get_running_loop()
     start = loop.time()
     t0 = float(frames[0]["timestamp"]) if frames else 0.0
+    sent = 0
     for message in frames:
         if opts.until_results and printer.results.is_set():
-            return
+            break
         if opts.realtime:
             due = start + (float(message["timestamp"]) - t0) / opts.speed
             delay = due - loop.time()
             if delay > 0:
                 await asyncio.sleep(delay)
         await ws.send(encode(message, use_msgpack=opts.use_msgpack))
+        sent += 1
+    return sent
 
 
 async def replay(
@@ -369,8 +402,15 @@ async def _converse(
     printer: _Printer,
     receiver: asyncio.Task[None],
 ) -> None:
-    """Settings, frames (with capture start/stop around them), then wait for results or the
-    drain time, or until the server closes the connection."""
+    """Settings, frames (with capture start/stop around them), then keep reading until the
+    server closes the connection or:
+
+    * with ``until_results``: a ``results`` message arrived (or ``timeout_s`` passed), and then,
+      when the server corrects frames, every frame sent came back ``corrected`` (at most
+      ``drain_s`` more);
+    * otherwise: ``drain_s`` passed. A ``results`` message does not end the drain, so the
+      ``corrected`` frames that follow it are still read.
+    """
 
     async def send(message: dict[str, Any]) -> None:
         await ws.send(encode(message, use_msgpack=opts.use_msgpack))
@@ -379,16 +419,27 @@ async def _converse(
         await send({"type": "search", "k": opts.k})
     if opts.manual_capture:
         await send({"type": "capture", "action": "start"})
-    await _send_frames(ws, frames, opts, printer)
+    sent = await _send_frames(ws, frames, opts, printer)
+    printer.expect(sent)
     if opts.manual_capture:
         await send({"type": "capture", "action": "stop"})
-    results = asyncio.create_task(printer.results.wait())
-    await asyncio.wait(
-        {results, receiver},
-        timeout=opts.timeout_s if opts.until_results else opts.drain_s,
-        return_when=asyncio.FIRST_COMPLETED,
-    )
-    results.cancel()
+    if not opts.until_results:
+        await asyncio.wait({receiver}, timeout=opts.drain_s)
+        return
+    if not await _until(printer.results, receiver, opts.timeout_s):
+        return
+    if printer.correcting:
+        await _until(printer.all_corrected, receiver, opts.drain_s)
+
+
+async def _until(event: asyncio.Event, receiver: asyncio.Task[None], timeout: float) -> bool:
+    """Wait for ``event`` (at most ``timeout``); ``False`` when the connection closed first."""
+    waiter = asyncio.create_task(event.wait())
+    try:
+        await asyncio.wait({waiter, receiver}, timeout=timeout, return_when=asyncio.FIRST_COMPLETED)
+    finally:
+        waiter.cancel()
+    return not receiver.done()
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
@@ -413,7 +464,11 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     )
     parser.add_argument("--k", type=int, help="send {'type': 'search', 'k': K} first")
     parser.add_argument(
-        "--drain", type=float, default=1.0, help="seconds to keep reading after the last frame"
+        "--drain",
+        type=float,
+        default=1.0,
+        help="seconds to keep reading after the last frame (with --until-results: the longest "
+        "wait, once results arrived, for the last corrected frames)",
     )
     parser.add_argument(
         "--timeout", type=float, default=60.0, help="seconds to wait for results (--until-results)"

@@ -30,8 +30,32 @@ def _labels(labels: Path | None, label_column: str) -> dict[Path, str]:
     return read_labels(labels, label_column) if labels is not None else {}
 
 
+VerboseOption = Annotated[
+    bool,
+    typer.Option(
+        "--verbose",
+        "-v",
+        help="Also list the files of the folders that were passed over as not motion "
+        "(e.g. a dataset's cfg/*.txt)",
+    ),
+]
+
+
 def _print(report: dict[str, Any]) -> None:
     sys.stdout.write(json.dumps(report, indent=2) + "\n")
+
+
+def _sources(sources: list[Path]) -> tuple[list[Path], list[Path]]:
+    """The motion files of ``sources``, and the files of its folders that are not motion
+    (``.txt`` notes and configuration): those are passed over quietly, not reported as
+    skipped motions."""
+    from motion.formats import split_motion_files
+
+    return split_motion_files(sources)
+
+
+def _not_motion(others: list[Path], verbose: bool) -> dict[str, Any]:
+    return {"not_motion": [str(p) for p in others]} if verbose else {}
 
 
 @index_app.command("build")
@@ -41,12 +65,14 @@ def build(
     labels: IndexLabelsOption = None,
     label_column: IndexLabelColumnOption = "label",
     tag: IndexTagsOption = None,
+    verbose: VerboseOption = False,
 ) -> None:
     """Learn the models over the clips and write a new bundle (swapped in atomically)."""
     from indexer.library_index import build_index
 
-    report = build_index(sources, index, labels=_labels(labels, label_column), tags=tag or [])
-    _print({"index": str(index), **report.as_dict()})
+    files, others = _sources(sources)
+    report = build_index(files, index, labels=_labels(labels, label_column), tags=tag or [])
+    _print({"index": str(index), **report.as_dict(), **_not_motion(others, verbose)})
 
 
 @index_app.command("add")
@@ -56,12 +82,14 @@ def add(
     labels: IndexLabelsOption = None,
     label_column: IndexLabelColumnOption = "label",
     tag: IndexTagsOption = None,
+    verbose: VerboseOption = False,
 ) -> None:
     """Add clips with the bundle's own models (the dictionary is not relearned)."""
     from indexer.library_index import add_to_index
 
-    report = add_to_index(files, index, labels=_labels(labels, label_column), tags=tag or [])
-    _print({"index": str(index), **report.as_dict()})
+    paths, others = _sources(files)
+    report = add_to_index(paths, index, labels=_labels(labels, label_column), tags=tag or [])
+    _print({"index": str(index), **report.as_dict(), **_not_motion(others, verbose)})
 
 
 @index_app.command("remove")

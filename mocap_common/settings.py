@@ -50,6 +50,9 @@ class Settings(BaseSettings):
     correction_model: Path | None = Field(None, description="Posture-correction model for streams")
 
     max_upload_bytes: int = Field(16 * 1024 * 1024, ge=1024)
+    max_model_upload_bytes: int = Field(
+        128 * 1024 * 1024, ge=1024, description="Largest model file (.npz) POST /v1/uploads takes"
+    )
     max_query_frames: int = Field(20_000, ge=10)
     max_query_joints: int = Field(256, ge=20)
     max_k: int = Field(1000, ge=1)

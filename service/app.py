@@ -11,6 +11,7 @@ from typing import Any
 
 from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
+from fastapi_offline import FastAPIOffline
 from sqlalchemy.engine import Engine
 from starlette.concurrency import run_in_threadpool
 
@@ -31,11 +32,19 @@ from worker.jobs.runtime import start_jobs_runtime
 
 log = logging.getLogger("mocap.service")
 
+DOCS_ASSETS = "/docs-assets"
+"""Where the JS, CSS and icon of /docs and /redoc are served (no key needed, like the pages)."""
+
 DESCRIPTION = """
 Find the clips of a motion library that move like a query (a BVH/TRC upload, Kinect frames,
 or a clip of the library); manage the library. Every route but `/healthz` and `/readyz` needs an
 API key in the `X-API-Key` header (`mocap keys create`). Errors have the body
 `{"error": "<Kind>", "detail": "..."}`.
+
+Background jobs: each kind has its own route, `POST /v1/jobs/<kind>`, whose body is that kind's
+parameters (`index-add`, `synthesis`, `correction`, and the diagnostics `noop` and `sleep`);
+files they need are uploaded first with `POST /v1/uploads`. Poll `GET /v1/jobs/{job_id}` and
+fetch `GET /v1/jobs/{job_id}/result` once it has succeeded.
 """
 
 
@@ -123,23 +132,34 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             engine.dispose()
 
     metrics = Metrics()
-    app = FastAPI(
+    # Swagger UI (/docs) and ReDoc (/redoc) from the assets fastapi-offline ships, served under
+    # DOCS_ASSETS: no CDN, so they work without a network.
+    app = FastAPIOffline(
         title="mocap-service",
         version="1",
         description=DESCRIPTION,
         lifespan=lifespan,
+        static_url=DOCS_ASSETS,
     )
-    install_error_handlers(app)
+    install_error_handlers(app, not_found=jobs.unknown_kind)
     for router in (
         health.router,
         search.router,
         clips.router,
         library.router,
+        jobs.kinds_router(),
         jobs.router,
         stream.router,
     ):
         app.include_router(router)
     app.add_middleware(MetricsMiddleware, metrics=metrics)
-    app.add_middleware(BodySizeLimitMiddleware, max_bytes=settings.max_upload_bytes + 64 * 1024)
+    slack = 64 * 1024  # multipart framing around the files
+    app.add_middleware(
+        BodySizeLimitMiddleware,
+        max_bytes=settings.max_upload_bytes + slack,
+        path_limits={
+            "/v1/uploads": max(settings.max_upload_bytes, settings.max_model_upload_bytes) + slack
+        },
+    )
     app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]
     return app

@@ -33,17 +33,21 @@ def _too_large(limit: int) -> list[Message]:
 
 
 class BodySizeLimitMiddleware:
-    """Answer 413 to bodies larger than ``max_bytes``."""
+    """Answer 413 to bodies larger than ``max_bytes`` (or than ``path_limits[path]`` on a path
+    listed there, e.g. the uploads route, which takes model files)."""
 
-    def __init__(self, app: ASGIApp, *, max_bytes: int) -> None:
+    def __init__(
+        self, app: ASGIApp, *, max_bytes: int, path_limits: dict[str, int] | None = None
+    ) -> None:
         self.app = app
         self.max_bytes = max_bytes
+        self.path_limits = dict(path_limits or {})
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
-        limit = self.max_bytes
+        limit = self.path_limits.get(scope.get("path", ""), self.max_bytes)
         for name, value in scope.get("headers", []):
             if name == b"content-length":
                 try:

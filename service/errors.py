@@ -10,6 +10,7 @@ jobs') get theirs from :data:`STATUS_BY_ERROR`, by class: the nearest listed anc
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from typing import Any
 
 from fastapi import FastAPI, Request
@@ -178,8 +179,14 @@ def allowed_methods(request: Request) -> list[str]:
     ]
 
 
-def install_error_handlers(app: FastAPI) -> None:
-    """Render every error of the app as ``{"error", "detail"}``."""
+def install_error_handlers(
+    app: FastAPI, *, not_found: Callable[[Request], DomainError | None] | None = None
+) -> None:
+    """Render every error of the app as ``{"error", "detail"}``.
+
+    ``not_found(request)``: a more telling error for a path no route matches (e.g. an unknown
+    job kind), or ``None`` for the plain ``NotFound``.
+    """
 
     async def domain_error(request: Request, exc: Exception) -> JSONResponse:
         status, kind = status_of(exc)
@@ -206,6 +213,10 @@ def install_error_handlers(app: FastAPI) -> None:
         by_status = {404: NotFoundError, 405: MethodNotAllowedError, 400: BadRequestError}
         kind = by_status.get(exc.status_code, HTTPStatusError).kind
         headers = dict(exc.headers or {})
+        if exc.status_code == 404 and not_found is not None:
+            better = not_found(request)
+            if better is not None:
+                return await domain_error(request, better)
         if exc.status_code == 405:
             headers["Allow"] = ", ".join(allowed_methods(request))
         return _json(exc.status_code, kind, exc.detail, headers)

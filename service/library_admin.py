@@ -11,7 +11,7 @@ import contextlib
 import hashlib
 import os
 import re
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -31,14 +31,15 @@ class Upload:
     data: bytes
 
 
-def safe_name(filename: str) -> str:
-    """A file name without directories or unusual characters, keeping its extension."""
+def safe_name(filename: str, suffixes: Collection[str] = MOTION_SUFFIXES) -> str:
+    """A file name without directories or unusual characters, keeping its extension (one of
+    ``suffixes``, by default the motion files')."""
     base = Path(filename.replace("\\", "/")).name
     cleaned = _SAFE.sub("_", base).strip("._") or "upload"
     suffix = Path(base).suffix.lower()
-    if suffix not in MOTION_SUFFIXES:
+    if suffix not in suffixes:
         raise BadRequestError(
-            f"{filename!r}: unsupported extension; use one of {', '.join(sorted(MOTION_SUFFIXES))}"
+            f"{filename!r}: unsupported extension; use one of {', '.join(sorted(suffixes))}"
         )
     return cleaned[:120]
 
@@ -69,13 +70,20 @@ def _discard(path: Path, data_dir: Path) -> None:
         target.parent.rmdir()
 
 
-def store_upload(upload: Upload, *, data_dir: Path, folder: Path | None = None) -> Path:
+def store_upload(
+    upload: Upload,
+    *,
+    data_dir: Path,
+    folder: Path | None = None,
+    suffixes: Collection[str] = MOTION_SUFFIXES,
+) -> Path:
     """Write an upload under its content hash (atomically) in ``folder`` (default: the
-    library's uploads, ``<data_dir>/library``); returns its path."""
+    library's uploads, ``<data_dir>/library``); returns its path. ``suffixes``: the file-name
+    extensions allowed (see :func:`safe_name`)."""
     digest = hashlib.sha256(upload.data).hexdigest()
     folder = (folder if folder is not None else data_dir / "library") / digest
     folder.mkdir(parents=True, exist_ok=True)
-    target = folder / safe_name(upload.filename)
+    target = folder / safe_name(upload.filename, suffixes)
     if not target.exists():
         tmp = folder / f".{target.name}.{os.getpid()}.tmp"
         with tmp.open("wb") as fh:

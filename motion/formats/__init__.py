@@ -58,9 +58,11 @@ __all__ = [
     "Source",
     "detect_format",
     "format_suffixes",
+    "looks_like_motion",
     "motion_files",
     "read_motion",
     "sniff_format",
+    "split_motion_files",
 ]
 
 
@@ -100,6 +102,47 @@ def motion_files(paths: Iterable[Path], suffixes: Collection[str] = MOTION_SUFFI
         else:
             out.append(path)
     return out
+
+
+def looks_like_motion(path: Path) -> bool:
+    """Whether a file found in a folder is worth reading as a motion.
+
+    A suffix that names a format (``.bvh``, ``.trc``, ...) is trusted. ``.txt``, which datasets
+    also use for their notes and configuration (a ``cfg/*.txt`` beside the takes), counts only
+    when its beginning looks like a motion (:func:`sniff_format`), or when it is empty or cannot
+    be read (the reader then says what is wrong).
+    """
+    if path.suffix.lower() != ".txt":
+        return True
+    try:
+        text = _head(path, str(path))
+    except MotionFormatError:
+        return True
+    return not text.strip() or sniff_format(text) is not None
+
+
+def split_motion_files(
+    paths: Iterable[Path], suffixes: Collection[str] = MOTION_SUFFIXES
+) -> tuple[list[Path], list[Path]]:
+    """:func:`motion_files`, less the files found in folders that are not motion.
+
+    Returns
+    -------
+    motion : list of Path
+        As :func:`motion_files` lists them, without the others.
+    others : list of Path
+        Files found in folders with a motion suffix that :func:`looks_like_motion` refuses
+        (files named directly are always kept).
+    """
+    motion: list[Path] = []
+    others: list[Path] = []
+    for path in paths:
+        if path.is_dir():
+            for found in motion_files([path], suffixes):
+                (motion if looks_like_motion(found) else others).append(found)
+        else:
+            motion.append(path)
+    return motion, others
 
 
 def _head(source: Source, display: str) -> str:

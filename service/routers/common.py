@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Annotated, Any
 
 from fastapi import Query, Request
@@ -10,8 +11,9 @@ from pydantic import Field
 from starlette.datastructures import UploadFile
 
 from mocap_common.settings import Settings
+from motion.formats import MOTION_SUFFIXES
 from schemas.api import ClipFilterIn, ErrorBody
-from service.errors import BadRequestError, UnsupportedMediaTypeError
+from service.errors import BadRequestError, PayloadTooLargeError, UnsupportedMediaTypeError
 from service.library_admin import Upload, check_limits, safe_name
 from service.search import query_limits
 
@@ -79,8 +81,26 @@ def files_body(description: str) -> dict[str, Any]:
     }
 
 
-async def read_uploads(request: Request, settings: Settings) -> list[Upload]:
-    """The parts named ``files`` of a multipart body, their names checked before any is stored."""
+def uploads_body() -> dict[str, Any]:
+    """``openapi_extra`` of ``POST /v1/uploads``: motion files and model files."""
+    return files_body(
+        "Motion files (BVH, TRC, AMC, Kinect JSON lines, MSR Action3D) and model files (`.npz` "
+        "bundles, e.g. a correction model for the `correction` kind's `model`)"
+    )
+
+
+async def read_uploads(
+    request: Request, settings: Settings, *, models: bool = False
+) -> list[Upload]:
+    """The parts named ``files`` of a multipart body, their names checked before any is stored.
+
+    With ``models``, model files (``.npz``) are taken too: each at most
+    ``max_model_upload_bytes`` and loadable as a model bundle of a known format
+    (:func:`service.model_uploads.check_model`); motion files stay within
+    ``max_upload_bytes`` each.
+    """
+    from service.model_uploads import MODEL_SUFFIXES, check_model
+
     content_type = request.headers.get("content-type", "").split(";")[0].strip().lower()
     if content_type != "multipart/form-data":
         raise UnsupportedMediaTypeError("send the files as multipart/form-data parts named 'files'")
@@ -97,10 +117,29 @@ async def read_uploads(request: Request, settings: Settings) -> list[Upload]:
         await form.close()
     if not uploads:
         raise BadRequestError("no file parts named 'files' in the body")
+    allowed = MOTION_SUFFIXES | MODEL_SUFFIXES if models else MOTION_SUFFIXES
+    model_files: list[Upload] = []
+    motions: list[Upload] = []
     for upload in uploads:
-        safe_name(upload.filename)
-    # One frame limit for every motion the server takes: a file over it refuses the request
-    # before anything is stored.
-    limits = query_limits(settings)
-    await run_in_threadpool(check_limits, uploads, limits=limits)
+        safe_name(upload.filename, allowed)
+        is_model = Path(upload.filename).suffix.lower() in MODEL_SUFFIXES
+        limit = settings.max_model_upload_bytes if is_model else settings.max_upload_bytes
+        if len(upload.data) > limit:
+            what = "model files" if is_model else "motion files"
+            raise PayloadTooLargeError(
+                f"{upload.filename!r} has {len(upload.data)} bytes; {what} may have at most "
+                f"{limit} (MOCAP_MAX_{'MODEL_' if is_model else ''}UPLOAD_BYTES)"
+            )
+        (model_files if is_model else motions).append(upload)
+
+    def check() -> None:
+        for model in model_files:
+            check_model(
+                model.data, Path(model.filename).name, max_bytes=settings.max_model_upload_bytes
+            )
+        # One frame limit for every motion the server takes: a file over it refuses the request
+        # before anything is stored.
+        check_limits(motions, limits=query_limits(settings))
+
+    await run_in_threadpool(check)
     return uploads

@@ -100,6 +100,9 @@ class FakeStream:
     fps: float = 30.0
     close_with: int | None = None
     send_results: bool = True
+    correct: bool = False
+    """Answer every frame with a ``corrected`` message, those before the results only after
+    them (as a server whose corrector lags behind its search can)."""
     received: list[tuple[float, bool, dict[str, Any]]] = field(default_factory=list)
     paths: list[str] = field(default_factory=list)
     claps: int = 0
@@ -108,7 +111,9 @@ class FakeStream:
         assert ws.request is not None
         self.paths.append(ws.request.path)
         recogniser = GestureRecogniser(self.fps)
-        await ws.send(json.dumps({"type": "ready", "joints": 20}))
+        await ws.send(json.dumps({"type": "ready", "joints": 20, "correction": self.correct}))
+        held: list[str] = []
+        frames = 0
         async for data in ws:
             binary = isinstance(data, bytes)
             message = msgpack.unpackb(data) if binary else json.loads(data)
@@ -118,6 +123,13 @@ class FakeStream:
                 return
             if message["type"] != "frame":
                 continue
+            if self.correct:
+                corrected = {"type": "corrected", "frame": frames, "joints": message["joints"]}
+                frames += 1
+                if self.claps < 2:
+                    held.append(json.dumps(corrected))
+                else:
+                    await ws.send(json.dumps(corrected))
             for event in recogniser.update(
                 np.asarray(message["joints"]), message["tracking"], message["timestamp"]
             ):
@@ -134,6 +146,11 @@ class FakeStream:
                         "timings": {},
                     }
                     await ws.send(msgpack.packb(reply))  # binary: the bridge decodes both
+                if self.claps == 2 and held:
+                    await asyncio.sleep(0.3)
+                    for text in held:
+                        await ws.send(text)
+                    held.clear()
 
     def frames(self) -> list[dict[str, Any]]:
         return [m for _, _, m in self.received if m["type"] == "frame"]
@@ -255,6 +272,30 @@ def test_clap_around_makes_a_capture_by_clap_query(jsonl_file: Path, msr_file: P
     assert kinds[0] == "ready" and kinds[-1] == "results"
     assert kinds.count("gesture") == 2 and kinds.count("capture") == 2
     assert printed[-1]["hits"] == [{"clip": "x", "score": 1.0}]
+
+
+@pytest.mark.parametrize("until_results", [False, True])
+def test_every_corrected_frame_is_read_when_results_come_first(
+    jsonl_file: Path, until_results: bool
+) -> None:
+    """Issue 15: with results before the last ``corrected`` frames, ``--drain`` (and
+    ``--until-results``) still read every one of them."""
+    frames = build_frames([load_recording(jsonl_file)], clap_around=True)
+    stream = FakeStream(correct=True)
+    status, printed, _ = replay_to(
+        stream,
+        frames,
+        realtime=False,
+        until_results=until_results,
+        drain_s=5.0 if not until_results else 60.0,
+        timeout_s=30.0,
+    )
+    assert status == 0
+    kinds = [m["type"] for m in printed]
+    assert kinds.count("results") == 1
+    corrected = [m["frame"] for m in printed if m["type"] == "corrected"]
+    assert sorted(corrected) == list(range(len(frames)))
+    assert kinds.index("results") < len(kinds) - len(frames)  # most came after the results
 
 
 def test_until_results_times_out_without_results(jsonl_file: Path) -> None:

@@ -100,11 +100,48 @@ def test_index_build_search_info_and_remove(mocap: Mocap, library: Path, tmp_pat
     assert bench.returncode == 0, bench.stderr
     figures = json.loads(bench.stdout)
     assert figures["clips"] == 40 and 0.0 <= figures["recall_at_20"] <= 1.0
-    for key in ("p50_ms", "p99_ms", "exact_p50_ms", "bytes_per_clip_disk"):
+    for key in (
+        "p50_ms",
+        "p99_ms",
+        "exact_p50_ms",
+        "weighted_search_p50_ms",
+        "bytes_per_clip_disk",
+    ):
         assert figures[key] > 0
     removed = mocap("index", "remove", str(found["results"][0]["id"]), "--index", index)
     assert removed.returncode == 0, removed.stderr
     assert json.loads(mocap("index", "info", "--index", index).stdout)["clips"] == 15
+
+
+def test_index_build_passes_over_text_files_that_are_not_motion(
+    mocap: Mocap, library: Path, tmp_path: Path
+) -> None:
+    """Issue 15: a dataset's cfg/*.txt are not motions: no "expected 4 columns" for each, no
+    skipped entry; ``--verbose`` lists them. A .txt that is a motion (MSR Action3D) is read."""
+    import shutil
+
+    lib = tmp_path / "lib"
+    shutil.copytree(library, lib)
+    (lib / "cfg").mkdir()
+    (lib / "cfg" / "camera.txt").write_text("fps 30\nexposure 4\n")
+    (lib / "cfg" / "names.txt").write_text("walk\nwave\n")
+    (lib / "README.txt").write_text("Takes recorded in one session.\n")
+    index = tmp_path / "index"
+    result = mocap("index", "build", lib, "--index", index)
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    assert report["added"] == 16 and report["skipped"] == [] and "not_motion" not in report
+    assert "columns" not in result.stdout + result.stderr
+    # An MSR Action3D take (.txt too) is still read: added, or skipped for a reason of its own.
+    msr = lib / "take" / "a01_s01_e01_skeleton3D.txt"
+    msr.parent.mkdir()
+    msr.write_text("0.1 0.2 2.5 1\n" * 20 * 3)
+    added = mocap("index", "add", lib / "take", lib / "cfg", "--index", index, "--verbose")
+    assert added.returncode == 0, added.stderr
+    verbose = json.loads(added.stdout)
+    assert sorted(Path(p).name for p in verbose["not_motion"]) == ["camera.txt", "names.txt"]
+    tried = verbose["added"] + len(verbose["skipped"]) + len(verbose["duplicates"])
+    assert tried == 1, verbose
 
 
 def test_search_errors_are_typed(mocap: Mocap, library: Path, tmp_path: Path) -> None:

@@ -39,6 +39,7 @@ EXPECTED_STATUS = {
     "Internal": 500,
     "InvalidRequest": 422,
     "MethodNotAllowed": 405,
+    "ModelUpload": 422,
     "NotFound": 404,
     "NotReady": 503,
     "PayloadTooLarge": 413,

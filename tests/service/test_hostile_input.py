@@ -188,7 +188,10 @@ def test_unknown_routes_and_methods_are_json(small: LiveServer) -> None:
     ("path", "allowed"),
     [
         ("/v1/clips", "GET, POST"),  # GET from one route, POST from another
-        ("/v1/jobs/0", "DELETE, GET, POST"),  # {job_id} and {kind} share the template
+        # A job id (32 hex digits) and a kind never share a route (issue 15).
+        (f"/v1/jobs/{'0' * 32}", "DELETE, GET"),
+        ("/v1/jobs/sleep", "POST"),
+        ("/v1/jobs/sleep/batch", "POST"),
         ("/v1/search", "POST"),
         ("/v1/clips/remove", "POST"),
         ("/v1/clips/7", "DELETE, GET"),

@@ -17,13 +17,13 @@ import pytest
 
 from tests.support.servers import make_settings, serving, start_server, stop_server, wait_for_jobs
 
-# Every check but three, each left out for a reason the schema cannot carry:
+# Every check but two, each left out for a reason the schema cannot carry:
 # - positive_data_acceptance: a schema-valid body can still be no motion (random bytes named
 #   files.png) or carry a stale paging cursor; those are 4xx by design;
-# - use_after_free: DELETE on a job cancels it and the cancelled record stays readable;
-# - allow_header_conformance: /v1/jobs/{kind} (POST) and /v1/jobs/{job_id} (GET, DELETE) share
-#   one template, so the truthful Allow of either lists all three (issue 15 reworks job routes).
-EXCLUDED_CHECKS = "positive_data_acceptance,use_after_free,allow_header_conformance"
+# - use_after_free: DELETE on a job cancels it and the cancelled record stays readable.
+# (allow_header_conformance is back since issue 15: each kind has its own route, and a job id,
+# 32 hex digits, never matches a kind's path.)
+EXCLUDED_CHECKS = "positive_data_acceptance,use_after_free"
 EXAMPLES_PER_OPERATION = 200
 MAX_UPLOAD_BYTES = 1024 * 1024
 

@@ -15,7 +15,6 @@ import contextlib
 import ctypes
 import logging
 import multiprocessing
-import multiprocessing.synchronize
 import os
 import signal
 import sys
@@ -23,6 +22,7 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from multiprocessing.connection import Connection, wait
 from multiprocessing.process import BaseProcess
 from pathlib import Path
 
@@ -124,10 +124,45 @@ def run_worker_loop(
         engine.dispose()
 
 
+class _Bell:
+    """The child's end of its line from the parent: a byte wakes it, end-of-file stops it.
+
+    A pipe rather than ``multiprocessing.Event``s: those are named POSIX semaphores, unlinked
+    only by a finaliser at interpreter exit, which a server stopped by SIGTERM never reaches
+    (uvicorn re-raises the signal once it has shut down), so every stop printed
+    "resource_tracker: There appear to be 10 leaked semaphore objects". A pipe is closed by the
+    kernel with its last holder, and the end-of-file also tells the child its parent is gone.
+    """
+
+    def __init__(self, conn: Connection) -> None:
+        self._conn = conn
+        self._stopped = False
+
+    def _drain(self) -> None:
+        fd = self._conn.fileno()
+        while not self._stopped and wait([self._conn], 0):
+            try:
+                data = os.read(fd, 4096)
+            except BlockingIOError:  # pragma: no cover - wait() said it was readable
+                return
+            if not data:
+                self._stopped = True
+
+    def stopped(self) -> bool:
+        self._drain()
+        return self._stopped
+
+    def wait(self, timeout: float) -> None:
+        if not self._stopped:
+            wait([self._conn], timeout)
+
+    def clear(self) -> None:
+        self._drain()
+
+
 def _child_main(
     settings: WorkerSettings,
-    stop: multiprocessing.synchronize.Event,
-    wake: multiprocessing.synchronize.Event,
+    line: Connection,
     parent_pid: int,
     log_level: int,
 ) -> None:
@@ -138,11 +173,12 @@ def _child_main(
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     # If the server dies without stopping us (SIGKILL, OOM), die too rather than run on orphaned.
     _die_with_parent(parent_pid)
+    bell = _Bell(line)
     run_worker_loop(
         settings,
-        should_stop=lambda: stop.is_set() or os.getppid() != parent_pid,
-        wait=wake.wait,
-        clear_wake=wake.clear,
+        should_stop=lambda: bell.stopped() or os.getppid() != parent_pid,
+        wait=bell.wait,
+        clear_wake=bell.clear,
     )
 
 
@@ -171,15 +207,10 @@ def _die_with_parent(parent_pid: int) -> None:
 class LocalWorkerHandle:
     """The embedded worker processes; also the API's enqueuer in embedded mode."""
 
-    def __init__(
-        self,
-        processes: Sequence[BaseProcess],
-        stop_event: multiprocessing.synchronize.Event,
-        wake_event: multiprocessing.synchronize.Event,
-    ) -> None:
+    def __init__(self, processes: Sequence[BaseProcess], lines: Sequence[Connection]) -> None:
         self.processes = list(processes)
-        self._stop = stop_event
-        self._wake = wake_event
+        self._lines = list(lines)  # the parent's (writing) end of each process's line
+        self._lock = threading.Lock()
 
     @property
     def pids(self) -> list[int]:
@@ -189,17 +220,27 @@ class LocalWorkerHandle:
         return any(p.is_alive() for p in self.processes)
 
     def enqueue(self, job_id: str, *, delay_s: float = 0.0) -> None:
-        """Wake an idle worker (a delayed job is found by polling when it is due)."""
-        if delay_s <= 0:
-            self._wake.set()
+        """Wake the idle workers (a delayed job is found by polling when it is due)."""
+        if delay_s > 0:
+            return
+        with self._lock:
+            for line in self._lines:
+                # Never blocks: a full pipe already holds a wake-up, a closed one has no reader.
+                with contextlib.suppress(BlockingIOError, BrokenPipeError, OSError):
+                    os.write(line.fileno(), b"w")
+
+    def _hang_up(self) -> None:
+        with self._lock:
+            for line in self._lines:
+                line.close()
+            self._lines = []
 
     def stop(self, timeout: float = 10.0) -> None:
         """Let the processes finish their current job (up to ``timeout``), then end them.
 
         A job still running at the deadline is terminated; its lease lapses and it is re-run.
         """
-        self._stop.set()
-        self._wake.set()
+        self._hang_up()
         deadline = time.monotonic() + timeout
         for proc in self.processes:
             proc.join(max(0.0, deadline - time.monotonic()))
@@ -218,6 +259,7 @@ class LocalWorkerHandle:
                 proc.kill()
         for proc in self.processes:
             proc.join(5)
+        self._hang_up()
 
 
 def start_local_worker(
@@ -250,16 +292,19 @@ def start_local_worker(
         task_modules=tuple(task_modules),
     )
     ctx = multiprocessing.get_context("spawn")
-    stop_event = ctx.Event()
-    wake_event = ctx.Event()
     procs: list[BaseProcess] = []
+    lines: list[Connection] = []
     for number in range(processes):
+        reader, writer = ctx.Pipe(duplex=False)
+        os.set_blocking(writer.fileno(), False)
         proc = ctx.Process(
             target=_child_main,
-            args=(settings, stop_event, wake_event, os.getpid(), log_level),
+            args=(settings, reader, os.getpid(), log_level),
             name=f"mocap-local-worker-{number}",
             daemon=True,
         )
         proc.start()
+        reader.close()  # the child has its own copy now
         procs.append(proc)
-    return LocalWorkerHandle(procs, stop_event, wake_event)
+        lines.append(writer)
+    return LocalWorkerHandle(procs, lines)

@@ -6,7 +6,14 @@ from pathlib import Path
 
 import pytest
 
-from motion.formats import FORMATS, MOTION_SUFFIXES, format_suffixes, motion_files
+from motion.formats import (
+    FORMATS,
+    MOTION_SUFFIXES,
+    format_suffixes,
+    looks_like_motion,
+    motion_files,
+    split_motion_files,
+)
 
 
 def touch(path: Path) -> Path:
@@ -62,3 +69,24 @@ def test_duplicates_are_kept_and_an_empty_folder_gives_nothing(tmp_path: Path) -
     assert motion_files([tmp_path / "lib", clip]) == [clip, clip]
     assert motion_files([tmp_path / "empty"]) == []
     assert motion_files([]) == []
+
+
+def test_text_files_that_are_not_motion_are_set_apart(tmp_path: Path) -> None:
+    """Issue 15: a dataset's cfg/*.txt beside its takes are not motions."""
+    lib = tmp_path / "lib"
+    take = lib / "a01_s01_e01_skeleton3D.txt"
+    take.parent.mkdir(parents=True)
+    take.write_text("0.1 0.2 2.5 1\n" * 20)
+    walk = touch(lib / "walk.bvh")  # an empty .bvh: its suffix is trusted, the reader decides
+    empty = touch(lib / "empty.txt")  # empty: left to the reader, which says why
+    cfg = lib / "cfg" / "camera.txt"
+    cfg.parent.mkdir()
+    cfg.write_text("fps 30\nexposure 4\n")
+    notes = lib / "notes.TXT"
+    notes.write_text("recorded on a Tuesday\n")
+    named = tmp_path / "named.txt"  # named directly: kept, whatever it holds
+    named.write_text("not a motion\n")
+    assert not looks_like_motion(cfg) and looks_like_motion(take) and looks_like_motion(walk)
+    found, others = split_motion_files([lib, named])
+    assert found == [take, empty, walk, named]
+    assert others == sorted([cfg, notes])

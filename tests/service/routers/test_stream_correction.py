@@ -137,3 +137,67 @@ def test_a_correction_job_returns_jsonl_and_bvh(
     corrected = read_motion(jsonl.content, name="c.jsonl")
     assert corrected.n_frames == 45
     assert read_motion(bvh.content, name="c.bvh").n_frames == 45
+
+
+@pytest.mark.slow
+def test_an_uploaded_model_corrects_a_recording_in_a_job(
+    correction_model: Path, sample_library: tuple[Path, Path], tmp_path: Path
+) -> None:
+    """Issue 15: a correction model goes through ``POST /v1/uploads`` (checked, with its own
+    size limit) and the ``correction`` kind's ``model`` names it: no MOCAP_CORRECTION_MODEL."""
+    import numpy as np
+
+    from motion.formats import read_motion
+
+    recording = tmp_path / "take.jsonl"
+    lines = [json.dumps({"format": "kinect-jsonl", "version": 1, "fps": 30.0})]
+    lines += [json.dumps(r) for r in kinect_records(sample_library[0] / "kick_01.bvh")[:30]]
+    recording.write_text("\n".join(lines) + "\n")
+    foreign = tmp_path / "foreign.npz"
+    np.savez(foreign, meta=np.array(json.dumps({"format": "someone-elses", "version": 1})))
+    headless = tmp_path / "headless.npz"
+    np.savez(headless, weights=np.zeros(3))
+    limit = max(1024, correction_model.stat().st_size + 4096)
+    root = tmp_path / "server"
+    root.mkdir()
+    with (
+        serving(sample_library, root, local_worker=True, max_model_upload_bytes=limit) as server,
+        server.client("jobs") as client,
+    ):
+        stored = client.post(
+            "/v1/uploads",
+            files=[
+                ("files", ("take.jsonl", recording.read_bytes())),
+                ("files", ("correction.npz", correction_model.read_bytes())),
+            ],
+        )
+        assert stored.status_code == 201, stored.text
+        take, model = stored.json()["files"]
+        assert model.endswith("/correction.npz")
+        refused = {
+            name: client.post("/v1/uploads", files=[("files", (name, data))])
+            for name, data in [
+                ("junk.npz", b"not a zip at all"),
+                ("foreign.npz", foreign.read_bytes()),
+                ("headless.npz", headless.read_bytes()),
+                ("huge.npz", b"0" * (limit + 1)),
+                ("model.pkl", correction_model.read_bytes()),
+            ]
+        }
+        job = client.post("/v1/jobs/correction", json={"upload": take, "model": model})
+        assert job.status_code == 201, job.text
+        (done,) = wait_for_jobs(client, [job.json()["job"]["id"]], timeout=600)
+        assert done["status"] == "succeeded", done
+        jsonl = client.get(f"/v1/jobs/{done['id']}/result", params={"file": "take.corrected.jsonl"})
+        wrong = client.post("/v1/jobs/correction", json={"upload": take, "model": take})
+        (failed,) = wait_for_jobs(client, [wrong.json()["job"]["id"]], timeout=600)
+    for name in ("junk.npz", "foreign.npz", "headless.npz"):
+        assert refused[name].status_code == 422, (name, refused[name].text)
+        assert refused[name].json()["error"] == "ModelUpload"
+        assert name in refused[name].json()["detail"]
+    assert "someone-elses" in refused["foreign.npz"].json()["detail"]
+    assert refused["huge.npz"].status_code == 413
+    assert "MOCAP_MAX_MODEL_UPLOAD_BYTES" in refused["huge.npz"].json()["detail"]
+    assert refused["model.pkl"].status_code == 400
+    assert read_motion(jsonl.content, name="c.jsonl").n_frames == 30
+    assert failed["status"] in {"failed", "dead"}  # a recording is no model

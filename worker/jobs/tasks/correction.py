@@ -18,14 +18,33 @@ from motion.errors import MotionError
 from worker.jobs.context import TaskContext
 from worker.jobs.errors import PermanentTaskError
 from worker.jobs.registry import REGISTRY
-from worker.jobs.tasks.uploads import check_upload_path, resolve_upload
+from worker.jobs.tasks.uploads import EXAMPLE_FOLDER, check_upload_path, resolve_upload
 
 
 class CorrectionParameters(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    """``correction``: a Kinect recording corrected frame by frame."""
 
-    upload: str = Field(description="The recording, under DATA_DIR/uploads")
-    model: str | None = Field(None, description="A model file under DATA_DIR/uploads")
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={
+            "examples": [
+                {
+                    "upload": f"{EXAMPLE_FOLDER}/take.jsonl",
+                    "model": f"{EXAMPLE_FOLDER[::-1]}/correction.npz",
+                }
+            ]
+        },
+    )
+
+    upload: str = Field(
+        description="The recording (Kinect JSON lines or MSR Action3D) as `POST /v1/uploads` "
+        "named it"
+    )
+    model: str | None = Field(
+        None,
+        description="A correction model as `POST /v1/uploads` named it; default: the workers' "
+        "MOCAP_CORRECTION_MODEL",
+    )
 
     @field_validator("upload", "model")
     @classmethod

@@ -20,16 +20,22 @@ from worker.jobs.registry import REGISTRY
 
 
 class NoopParameters(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    """``noop``: returns at once (checks that jobs run at all)."""
+
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [{"echo": "hello"}]})
 
     echo: str | None = Field(None, max_length=1000, description="Returned in the summary")
 
 
 class SleepParameters(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    """``sleep``: sleeps, reporting progress (for cancellation and benchmarks)."""
 
-    seconds: float = Field(1.0, ge=0.0, le=3600.0)
-    steps: int = Field(10, ge=1, le=10_000)
+    model_config = ConfigDict(
+        extra="forbid", json_schema_extra={"examples": [{"seconds": 2.0, "steps": 4}]}
+    )
+
+    seconds: float = Field(1.0, ge=0.0, le=3600.0, description="How long to sleep in all")
+    steps: int = Field(10, ge=1, le=10_000, description="Progress reports (and cancel points)")
 
 
 @REGISTRY.task("noop", parameters=NoopParameters, time_limit_s=60, max_attempts=3)

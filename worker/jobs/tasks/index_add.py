@@ -20,12 +20,26 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 from worker.jobs.context import TaskContext
 from worker.jobs.errors import PermanentTaskError
 from worker.jobs.registry import REGISTRY
+from worker.jobs.tasks.uploads import EXAMPLE_FOLDER
 
 MAX_CLIPS = 10_000
 
 
 class IndexAddParameters(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    """``index-add``: clips added to the served index bundle with its own models."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={
+            "examples": [
+                {
+                    "uploads": [f"{EXAMPLE_FOLDER}/kick_07.bvh"],
+                    "labels": {f"{EXAMPLE_FOLDER}/kick_07.bvh": "kick"},
+                    "tags": ["session-3"],
+                }
+            ]
+        },
+    )
 
     paths: list[str] = Field(
         default_factory=list,

@@ -20,7 +20,14 @@ from worker.jobs.tasks.uploads import check_upload_path, resolve_upload
 
 
 class SynthesisParameters(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    """``synthesis``: variants learnt from two or more example clips (library ids, uploads)."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={
+            "examples": [{"clip_ids": [3, 4, 5, 6], "variants": 5, "seconds": 5.0, "seed": 0}]
+        },
+    )
 
     clip_ids: list[int] = Field(default_factory=list, max_length=100, description="Library clips")
     uploads: list[str] = Field(

@@ -7,6 +7,10 @@ from pathlib import Path, PurePosixPath
 from worker.jobs.context import TaskContext
 from worker.jobs.errors import PermanentTaskError
 
+EXAMPLE_FOLDER = "9f86d081884c7d659a2feaa0c55ad015a3bf4f1b2b0b822cd15d6c15b0f00a08"
+"""A folder of DATA_DIR/uploads as ``POST /v1/uploads`` names them (the file's SHA-256), for
+the examples of the parameters models."""
+
 
 def check_upload_path(item: str) -> str:
     """Refuse absolute paths, ``..`` and NUL (a validator for job parameters)."""
