@@ -109,10 +109,32 @@ def eval_synthesis(
         float | None, typer.Option(help="Variant length (default: mean training length)")
     ] = None,
     seed: Annotated[int, typer.Option()] = 0,
+    param: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--param",
+            help="A model parameter NAME=VALUE to change (repeatable), e.g. phase_weight=0",
+        ),
+    ] = None,
+    foot_cleanup: Annotated[
+        bool, typer.Option("--foot-cleanup/--no-foot-cleanup", help="Foot-contact clean-up")
+    ] = True,
+    model: Annotated[
+        Path | None,
+        typer.Option(
+            "--model",
+            help="A model trained on these clips (skips training; --param then sets sampling "
+            "parameters only)",
+        ),
+    ] = None,
     as_json: FullJsonOption = False,
 ) -> None:
-    """Variation (eq. 4.5), class kept, jerk, foot sliding and novelty of the variants, as JSON."""
+    """Variation (eq. 4.5), class kept, jerk, foot sliding, novelty and realism, as JSON."""
     from worker.synthesis.evaluation import run_synthesis_eval
+    from worker.synthesis.model import MotionSynthesisModel
+
+    params = _parse_params(param or [])
+    fitted = MotionSynthesisModel.load(model) if model is not None else None
 
     with _bar("synthesis evaluation") as update:
         result = run_synthesis_eval(
@@ -124,11 +146,37 @@ def eval_synthesis(
             seconds=seconds,
             seed=seed,
             out_dir=out,
+            params=params,
+            foot_cleanup=foot_cleanup,
+            model=fitted,
             progress=update,
         )
+    if params or not foot_cleanup:
+        result["ablation"] = {"params": params, "foot_cleanup": foot_cleanup}
     (out / "synthesis.json").write_text(json.dumps(result, indent=2))
     printed = result if as_json else {k: v for k, v in result.items() if k != "jerk_cm_s3"}
     sys.stdout.write(json.dumps(printed, indent=2) + "\n")
+
+
+def _parse_params(items: list[str]) -> dict[str, object]:
+    """``NAME=VALUE`` pairs of :class:`MotionSynthesisModel` parameters, typed as JSON values
+    (``true``, ``0.5``, ``3``) or kept as strings."""
+    from worker.synthesis.model import MotionSynthesisModel
+
+    known = set(MotionSynthesisModel().get_params())
+    out: dict[str, object] = {}
+    for item in items:
+        name, sep, raw = item.partition("=")
+        if not sep or name not in known:
+            raise typer.BadParameter(
+                f"{item!r}: expected NAME=VALUE with NAME one of {', '.join(sorted(known))}",
+                param_hint="--param",
+            )
+        try:
+            out[name] = json.loads(raw)
+        except json.JSONDecodeError:
+            out[name] = raw
+    return out
 
 
 def bench_synthesis(

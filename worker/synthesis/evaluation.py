@@ -10,6 +10,7 @@ ankles and toes.
 from __future__ import annotations
 
 import csv
+import functools
 import math
 import time
 from collections.abc import Callable
@@ -32,6 +33,16 @@ from worker.synthesis.bench import timing_targets
 from worker.synthesis.errors import SynthesisError
 from worker.synthesis.footcontact import foot_slide
 from worker.synthesis.model import MotionSynthesisModel
+from worker.synthesis.realism import (
+    COPY_TOLERANCE,
+    copied_stretches,
+    median_step,
+    root_speed,
+    spread_range,
+    takes_vs_takes,
+    two_sample_accuracy,
+    within,
+)
 from worker.synthesis.representation import Structure
 
 DTW_FPS = 15.0
@@ -102,6 +113,23 @@ def _library(library: Path, labels: Path, column: str) -> tuple[list[Path], list
     return paths, classes
 
 
+@functools.lru_cache(maxsize=2)
+def _library_sequences(
+    paths: tuple[Path, ...], classes: tuple[str, ...]
+) -> tuple[list[FloatArray], list[str]]:
+    """DTW sequences and classes of the readable library files (cached: the ablations of
+    docs/synthesis.md evaluate many models against one library in one process)."""
+    lib_seqs: list[FloatArray] = []
+    lib_classes: list[str] = []
+    for p, c in zip(paths, classes, strict=True):
+        try:
+            lib_seqs.append(motion_sequence(read_normalised(p, mode="clip"), target_fps=DTW_FPS))
+            lib_classes.append(c)
+        except MotionError:
+            continue
+    return lib_seqs, lib_classes
+
+
 def _pca_figure(train: FloatArray, variants: list[FloatArray], path: Path, fps: float) -> None:
     import matplotlib
 
@@ -136,6 +164,129 @@ def _pca_amplitude_ratio(train: list[FloatArray], synth: list[FloatArray]) -> fl
     return spread(synth) / spread(train)
 
 
+def _pca_spreads(train: list[FloatArray], seqs: list[FloatArray]) -> list[float]:
+    """Per clip: std of the first PCA dimension (fitted on all training frames) after the
+    first second, over the takes' mean of it."""
+    from sklearn.decomposition import PCA
+
+    skip = round(DTW_FPS)
+    pca = PCA(n_components=1).fit(np.concatenate([t[:, :60] for t in train]))
+
+    def spread(q: FloatArray) -> float:
+        return float(pca.transform(q[skip:, :60])[:, 0].std())
+
+    ref = float(np.mean([spread(t) for t in train]))
+    return [spread(q) / ref for q in seqs]
+
+
+def realism_measures(
+    train: list[BvhClip],
+    synth: list[BvhClip],
+    perlin: list[BvhClip],
+    seq_train: list[FloatArray],
+    seq_synth: list[FloatArray],
+    seq_perlin: list[FloatArray],
+    s: Structure,
+    *,
+    random_state: int = 0,
+) -> dict[str, Any]:
+    """The realism measures of issue 16, each per clip and against the takes' own range.
+
+    Parameters
+    ----------
+    train, synth, perlin : list of BvhClip
+        The takes, the variants and the Perlin-perturbed takes.
+    seq_train, seq_synth, seq_perlin : list of ndarray of shape (n_k, 63)
+        Their 15-fps normalised sequences (:func:`dtw_sequence`).
+    s : Structure
+        The model's structure (pelvis, feet, up axis, unit).
+    random_state : int
+        Of the two-sample classifiers.
+
+    Returns
+    -------
+    dict
+        ``root_speed_cm_s`` (per variant, the takes' range, ``share_in_range`` within ±5 %),
+        ``pca1_std_ratio``, ``jerk_ratio`` and ``foot_slide_cm_per_s`` (per variant and the takes'
+        own range, each clip over the takes' mean), ``longest_copied_stretch`` (15-fps frames;
+        variants, takes against the other takes, the tolerance) and ``two_sample`` (classifier
+        accuracy of takes against variants, against Perlin and of takes against takes).
+    """
+    cm = s.cm_per_unit
+    speed_t = [root_speed(c, s) for c in train]
+    speed_v = [root_speed(c, s) for c in synth]
+    pca_t, pca_v = _pca_spreads(seq_train, seq_train), _pca_spreads(seq_train, seq_synth)
+    jerk_t, jerk_v = [jerk(c, cm) for c in train], [jerk(c, cm) for c in synth]
+    slide_t, slide_v = [slide(c, s) for c in train], [slide(c, s) for c in synth]
+    tolerance = COPY_TOLERANCE * median_step(seq_train)
+    copy_v, copy_t = copied_stretches(seq_synth, seq_train, tolerance)
+
+    def relative(values: list[float], ref: list[float]) -> list[float]:
+        mean = float(np.mean(ref))
+        return [v / mean for v in values]
+
+    def block(variants: list[float], takes: list[float]) -> dict[str, Any]:
+        return {"variants": variants, "training": spread_range(takes)}
+
+    lo, hi = min(speed_t), max(speed_t)
+    return {
+        "root_speed_cm_s": {
+            "variants": speed_v,
+            "training": spread_range(speed_t),
+            "share_in_range": within(speed_v, lo, hi, 0.05),
+        },
+        "pca1_std_ratio": block(pca_v, pca_t),
+        "jerk_ratio": block(relative(jerk_v, jerk_t), relative(jerk_t, jerk_t)),
+        "foot_slide_cm_per_s": block(slide_v, slide_t),
+        "longest_copied_stretch": {
+            "variants": copy_v,
+            "training": spread_range([float(v) for v in copy_t]),
+            "max_variants": max(copy_v),
+            "tolerance": tolerance,
+            "fps": DTW_FPS,
+        },
+        "two_sample": {
+            "variants": two_sample_accuracy(
+                seq_train, seq_synth, DTW_FPS, random_state=random_state
+            ),
+            "perlin": two_sample_accuracy(
+                seq_train, seq_perlin, DTW_FPS, random_state=random_state
+            ),
+            "takes_vs_takes": takes_vs_takes(seq_train, DTW_FPS, random_state=random_state),
+        },
+    }
+
+
+def _realism_figure(realism: dict[str, Any], path: Path) -> None:
+    """Per-variant measures (dots) against the takes' range (grey band), and the two-sample
+    accuracies."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    keys = ["root_speed_cm_s", "pca1_std_ratio", "jerk_ratio", "foot_slide_cm_per_s"]
+    fig, axes = plt.subplots(1, len(keys) + 1, figsize=(15, 3.2))
+    for ax, key in zip(axes, keys, strict=False):
+        r = realism[key]
+        ax.axhspan(r["training"]["min"], r["training"]["max"], color="0.85", label="takes")
+        v = np.asarray(r["variants"], dtype=np.float64)
+        ax.plot(np.arange(v.size), v, "o", ms=3, color="C0", label="variants")
+        ax.set_title(key, fontsize=9)
+        ax.set_xlabel("variant")
+    axes[0].legend(fontsize=7)
+    ts = realism["two_sample"]
+    names = ["variants", "perlin", "takes_vs_takes"]
+    axes[-1].bar(names, [ts[n]["accuracy"] for n in names], color=["C0", "C1", "0.5"])
+    axes[-1].axhline(0.5, color="k", lw=0.8)
+    axes[-1].set_ylim(0, 1)
+    axes[-1].set_title("two-sample accuracy (0.5: alike)", fontsize=9)
+    axes[-1].tick_params(axis="x", labelsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
 def run_synthesis_eval(
     clips: list[Path],
     **kwargs: Any,
@@ -167,9 +318,13 @@ def _run_synthesis_eval(
     seed: int = 0,
     out_dir: Path,
     model: MotionSynthesisModel | None = None,
+    params: dict[str, Any] | None = None,
+    foot_cleanup: bool = True,
     progress: Progress | None = None,
 ) -> dict[str, Any]:
-    """:func:`run_synthesis_eval` (``model``: a fitted model instead of training one)."""
+    """:func:`run_synthesis_eval` (``model``: a fitted model instead of training one;
+    ``params``: constructor parameters of :class:`MotionSynthesisModel` to change, for the
+    ablations of docs/synthesis.md; ``foot_cleanup``: False to skip the foot clean-up)."""
 
     def say(stage: str, frac: float) -> None:
         if progress is not None:
@@ -181,7 +336,10 @@ def _run_synthesis_eval(
         train.append(read_bvh(path))
     say("training", 0.0)
     if model is None:
-        model = MotionSynthesisModel(random_state=seed).fit(train, [str(p) for p in clips])
+        model = MotionSynthesisModel(random_state=seed, **(params or {}))
+        model.fit(train, [str(p) for p in clips])
+    elif params:
+        model.set_params(**params)
     s = model.structure_
     fps = 1.0 / s.frame_time
     if seconds is None:
@@ -193,7 +351,7 @@ def _run_synthesis_eval(
     rejected, unaccepted = 0, 0
     began = time.perf_counter()
     for i in range(variants):
-        clip, n_rejected, accepted = model.sample_checked(n_frames, rng)
+        clip, n_rejected, accepted = model.sample_checked(n_frames, rng, foot_cleanup=foot_cleanup)
         synth.append(clip)
         rejected += n_rejected
         unaccepted += not accepted
@@ -226,14 +384,7 @@ def _run_synthesis_eval(
             file=labels,
         )
     target = train_classes.pop()
-    lib_seqs: list[FloatArray] = []
-    lib_classes: list[str] = []
-    for p, c in zip(paths, classes, strict=True):
-        try:
-            lib_seqs.append(motion_sequence(read_normalised(p, mode="clip"), target_fps=DTW_FPS))
-            lib_classes.append(c)
-        except MotionError:
-            continue
+    lib_seqs, lib_classes = _library_sequences(tuple(paths), tuple(classes))
     say("class kept", 0.5)
     kept = []
     for q in seq_synth:
@@ -292,8 +443,42 @@ def _run_synthesis_eval(
     result["timing_targets"] = timing_targets(result["train_s"], result["s_per_synth_second"])
     result["pca1_std_ratio"] = _pca_amplitude_ratio(seq_train, seq_synth)
     _pca_figure(seq_train[0], seq_synth, out_dir / "pca_variants.png", DTW_FPS)
-    for key, value in list(result.items()):
-        if isinstance(value, float) and not math.isfinite(value):
-            result[key] = None
+    say("realism", 0.0)
+    result["realism"] = realism_measures(
+        train, synth, perlin, seq_train, seq_synth, seq_perlin, s, random_state=seed
+    )
+    _realism_figure(result["realism"], out_dir / "realism.png")
+    result["realism_targets"] = realism_targets(result)
     say("done", 1.0)
-    return result
+    out: dict[str, Any] = _finite(result)
+    return out
+
+
+def realism_targets(result: dict[str, Any]) -> dict[str, bool]:
+    """Issue 16's targets, each against the takes' figure of the same run."""
+    r = result["realism"]
+    slide_ = result["foot_slide_cm_per_s"]
+    copies = r["longest_copied_stretch"]
+    return {
+        "speed_all_in_range_5pc": r["root_speed_cm_s"]["share_in_range"] == 1.0,
+        "pca1_std_ratio_ge_0.95": result["pca1_std_ratio"] >= 0.95,
+        "jerk_ratio_0.85_1.15": 0.85 <= result["jerk_ratio"] <= 1.15,
+        "foot_slide_le_training": slide_["variants"] <= slide_["training"],
+        "variation_ge_1.2x_training": result["variation"] >= 1.2 * result["variation_training"],
+        "copied_le_takes_longest": copies["max_variants"] <= copies["training"]["max"],
+        "class_kept_1": result["class_kept"] == 1.0,
+        "two_sample_le_0.65": bool(r["two_sample"]["variants"]["accuracy"] <= 0.65),
+    }
+
+
+def _finite(value: Any) -> Any:
+    """``value`` with every non-finite float (nested too) replaced by None (valid JSON)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(v) for v in value]
+    if isinstance(value, np.integer | np.floating):
+        return _finite(value.item())
+    return value

@@ -16,6 +16,10 @@ from numpy.typing import NDArray
 from motion.clip import FloatArray
 from worker.synthesis.representation import Motion, Structure
 
+HARD_LOCK_S = (0.15, 0.3)
+"""Contacts up to the first duration (s) are locked exactly by the IK, from the second on softly
+(the smoothed displacement), linearly in between (see :func:`clean_foot_contacts`)."""
+
 
 def world_transforms(motion: Motion, s: Structure) -> tuple[FloatArray, FloatArray]:
     """World rotations (T, J, 3, 3) and positions (T, J, 3) of the pelvis subtree, Y-up cm."""
@@ -120,11 +124,32 @@ def contact_weights(points: FloatArray, *, height_cm: float = 4.0) -> FloatArray
     return w
 
 
-def anchor_root(motion: Motion, s: Structure, *, height_cm: float = 4.0) -> Motion:
+def anchor_root(
+    motion: Motion,
+    s: Structure,
+    *,
+    height_cm: float = 4.0,
+    keep_pace_s: float = 0.0,
+    smooth_frames: float = 0.0,
+) -> Motion:
     """Move the root so that feet on the floor stay put (the legs are not changed).
 
     Each frame's horizontal root step is a blend, by the feet's soft contact weights, of the
     step that keeps the planted foot points (ankles and toes) fixed and the sampled step.
+
+    Parameters
+    ----------
+    motion : Motion
+    s : Structure
+    height_cm : float
+        Contact weights fall from 1 on the floor to 0 at this height.
+    keep_pace_s : float
+        If > 0, the anchored steps are then scaled by a slowly varying gain (the sampled root's
+        speed over the anchored one, both Gaussian-smoothed with σ = ``keep_pace_s`` seconds):
+        the pace stays the sampled root's, the within-stride modulation is the feet's.
+    smooth_frames : float
+        If > 0, the anchored steps are Gaussian-smoothed (σ in frames) before that: the switch
+        between a foot's step and the sampled one is a kink of the root velocity (jerk).
     """
     cols = [int(j) for j in s.legs[:, 2:].ravel() if j >= 0]
     _, wp = world_transforms(motion, s)
@@ -139,16 +164,58 @@ def anchor_root(motion: Motion, s: Structure, *, height_cm: float = 4.0) -> Moti
     step = (ws[..., None] * foot_step).sum(axis=1) + (
         1.0 - ws.sum(axis=1, keepdims=True)
     ) * model_step
+    from scipy.ndimage import gaussian_filter1d
+
+    if smooth_frames > 0 and step.shape[0] > 1:
+        step = gaussian_filter1d(step, smooth_frames, axis=0, mode="nearest")
+    if keep_pace_s > 0 and step.shape[0] > 1:
+        sigma = keep_pace_s / s.frame_time
+        sampled = gaussian_filter1d(np.linalg.norm(model_step, axis=1), sigma, mode="nearest")
+        anchored = gaussian_filter1d(np.linalg.norm(step, axis=1), sigma, mode="nearest")
+        step = step * (sampled / np.maximum(anchored, 1e-9))[:, None]
     pos = motion.root_pos.copy()
     pos[1:, [0, 2]] = pos[0, [0, 2]] + np.cumsum(step, axis=0)
     return Motion(local=motion.local, root_rot=motion.root_rot, root_pos=pos, frames=motion.frames)
 
 
 def clean_foot_contacts(
-    motion: Motion, s: Structure, *, blend: int = 3, ik: bool = False
+    motion: Motion,
+    s: Structure,
+    *,
+    blend: int = 3,
+    ik: bool = False,
+    keep_pace_s: float = 0.0,
+    smooth_frames: float = 0.0,
+    ik_smooth_frames: float = 0.0,
+    hard_lock_s: tuple[float, float] = HARD_LOCK_S,
 ) -> Motion:
-    """Anchor the root on planted feet, then optionally lock ankles by IK (module docstring)."""
-    motion = anchor_root(motion, s)
+    """Anchor the root on planted feet, then optionally lock the ankles by IK.
+
+    Parameters
+    ----------
+    motion : Motion
+    s : Structure
+    blend : int
+        Frames over which an IK lock fades in and out.
+    ik : bool
+        Lock planted ankles with the two-bone IK (module docstring).
+    keep_pace_s, smooth_frames : float
+        Of :func:`anchor_root`.
+    ik_smooth_frames : float
+        If > 0, each ankle's IK displacement is Gaussian-smoothed (σ, frames), so that locks
+        start and end without a kink of the ankle's path (jerk); inside a contact the exact lock
+        and the smoothed one are mixed by the contact's *hardness*: 1 up to ``hard_lock_s[0]``
+        seconds, 0 from ``hard_lock_s[1]`` on, linear between (short contacts — a run's — stay
+        locked; the long ones of a walk, whose planted ankle drifts most, are locked softly).
+    hard_lock_s : tuple of float
+
+    Returns
+    -------
+    Motion
+    """
+    from scipy.ndimage import gaussian_filter1d
+
+    motion = anchor_root(motion, s, keep_pace_s=keep_pace_s, smooth_frames=smooth_frames)
     if not ik:
         return motion
     fps = 1.0 / s.frame_time
@@ -163,7 +230,10 @@ def clean_foot_contacts(
         path = wp[:, ankle]
         offset = np.zeros((out.n_frames, 3))
         weight = np.zeros(out.n_frames)
+        hardness = np.zeros(out.n_frames)
+        lo_s, hi_s = hard_lock_s
         for start, end in contact_runs(path, fps):
+            hardness[start:end] = np.clip((hi_s - (end - start) / fps) / (hi_s - lo_s), 0.0, 1.0)
             anchor = path[start:end, [0, 2]].mean(axis=0)
             offset[start:end, [0, 2]] = anchor - path[start:end, [0, 2]]
             weight[start:end] = 1.0
@@ -173,6 +243,13 @@ def clean_foot_contacts(
                         fade = 1.0 - k / (blend + 1)
                         offset[t, [0, 2]] = fade * (anchor - path[edge, [0, 2]])
                         weight[t] = fade
+        if ik_smooth_frames > 0:
+            smooth = gaussian_filter1d(offset, ik_smooth_frames, axis=0, mode="nearest")
+            inside = weight >= 1.0
+            h = hardness[inside, None]
+            smooth[inside] = h * offset[inside] + (1.0 - h) * smooth[inside]
+            offset = smooth
+            weight = np.where(np.linalg.norm(offset, axis=1) > 1e-6, 1.0, weight)
         frames = np.flatnonzero(weight > 0)
         if frames.size == 0:
             continue

@@ -16,10 +16,11 @@ parent set is ``J_p = A ∪ {j}`` (its ancestors in its own partition and itself
   small bias of dyaw does not integrate into a turn.
 
 Sampling evaluates, frame after frame, every ``t > 3`` SLFM's function and adds output noise
-scaled by ``noise_scale``. The function is the posterior mean (``function_scale=0``, default) or,
-per variant, a draw of the whitened inducing values from their posterior scaled towards the mean
-(``function_scale`` in (0, 1]): with 1, each frame's draw has the model's full predictive
-distribution and a variant keeps one consistent "style". The loop is compiled with numba.
+scaled by ``noise_scale``, correlated in time over ``noise_frames`` (σ, frames). The function
+is the posterior mean (``function_scale=0``, default) or, per variant, a draw of the whitened
+inducing values from their posterior scaled towards the mean (``function_scale`` in (0, 1]):
+with 1, each frame's draw has the model's full predictive distribution and a variant keeps one
+consistent "style". The loop is compiled with numba.
 
 Gait-phase clock: the t > 3 conditionals also see ``(cos φ, sin φ, tempo)`` of a linear phase
 fitted to each training clip's dominant cycle (:func:`gait_phase`); when sampling, the clock runs
@@ -28,7 +29,9 @@ decaying towards the mean pose.
 
 Acceptance test (label-free, from the training clips' own statistics): the mean horizontal root
 speed over every 1-s window (step 0.5 s) of a sampled variant must lie within the range of the
-training clips' 1-s window speeds widened by ``accept_margin`` (10 %) on either side; a variant
+training clips' 1-s window speeds widened by ``accept_margin`` (10 %) on either side, and its mean
+speed over the whole variant within the range of the clips' mean speeds widened by
+``accept_pace_margin`` (3 %); a variant
 outside it is discarded and drawn again from the same generator, at most ``accept_retries``
 times (then the draw closest to the range is kept). It catches the "damped gait" variants whose
 pace decays towards a walk (see docs/synthesis.md).
@@ -37,10 +40,12 @@ pace decays towards a walk (see docs/synthesis.md).
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numba
 import numpy as np
@@ -70,7 +75,7 @@ from worker.synthesis.slfm import SLFM
 
 log = logging.getLogger(__name__)
 MODEL_FORMAT = "mocap-synthesis-slfm"
-MODEL_VERSION = 2
+MODEL_VERSION = 3
 Progress = Callable[[str, float], None]
 """``progress(stage, fraction)`` callback."""
 
@@ -189,6 +194,16 @@ def align_starts(frames: list[FloatArray], scf_cols: IntArray, window: int) -> l
         if cost < best_cost:
             best_cost, best = cost, starts
     return best
+
+
+def _jerk(clip: BvhClip, cm_per_unit: float) -> float:
+    """Mean norm of the third derivative of every joint's world position, cm/s³ (the
+    evaluation's jerk)."""
+    from motion.kinematics import global_transforms
+
+    _, wp = global_transforms(clip)
+    d3 = np.diff(wp * cm_per_unit, n=3, axis=0) * clip.fps**3
+    return float(np.linalg.norm(d3, axis=-1).mean())
 
 
 @numba.njit(cache=True)
@@ -334,6 +349,32 @@ class MotionSynthesisModel(Estimator):
         sampled variant's window speeds must lie (see the module docstring).
     accept_retries : int
         Redraws allowed per variant when it fails the acceptance test (0: no test).
+    accept_pace_margin : float
+        The acceptance test also requires the variant's mean root speed within the range of the
+        training clips' mean speeds (``pace_range_``) widened by this share on either side
+        (negative: no pace check). 0.03 leaves 2 % of the issue's ±5 % to the foot clean-up.
+    noise_frames : float
+        Standard deviation (frames) of the Gaussian filter applied in time to the per-frame
+        innovations before sampling, rescaled to unit variance (0: white noise). With
+        correlated innovations no blending of the whole signal is needed (``smooth_frames=0``),
+        and the learned dynamics keep their sharpness (docs/synthesis.md, issue 16).
+    foot_pace_s : float
+        ``keep_pace_s`` of :func:`~worker.synthesis.footcontact.anchor_root`: after anchoring the
+        root on planted feet its pace is scaled back to the sampled root's (smoothed over this
+        many seconds; 0: anchoring alone, which slowed walk variants by a fifth).
+    foot_smooth_frames : float
+        Gaussian smoothing (σ, frames) of the anchored root steps.
+    foot_ik : bool
+        Lock planted ankles by two-bone IK after anchoring.
+    foot_ik_smooth_frames : float
+        Smoothing (σ, frames) of the IK displacement of the ankles
+        (:func:`~worker.synthesis.footcontact.clean_foot_contacts`).
+    smoothness_candidates : sequence of (float, float) or None
+        ``(noise_frames, smooth_frames)`` pairs among which :meth:`fit` chooses the one whose
+        sampled variants' jerk is closest (log ratio) to the training clips' (``None`` or fewer
+        than two: ``noise_frames`` and ``smooth_frames`` as given).
+    calibration_variants : int
+        Variants (of the mean training length) sampled per candidate for that choice.
     random_state : int
 
     Attributes
@@ -357,6 +398,11 @@ class MotionSynthesisModel(Estimator):
         aligned start.
     speed_range_ : tuple of float
         Smallest and largest mean root speed (cm/s) over the 1-s windows of the training clips.
+    pace_range_ : tuple of float
+        Smallest and largest mean root speed (cm/s) of a whole training clip.
+    noise_frames_, smooth_frames_ : float
+        The innovations' correlation and the blending used when sampling (see
+        ``smoothness_candidates``).
     """
 
     def __init__(
@@ -371,7 +417,7 @@ class MotionSynthesisModel(Estimator):
         couple_root: bool = True,
         noise_scale: float = 1.0,
         function_scale: float = 0.0,
-        smooth_frames: float = 2.0,
+        smooth_frames: float = 0.0,
         heading_envelope: bool = True,
         align_window_s: float = 1.5,
         inducing: str = "kmeans++",
@@ -379,8 +425,24 @@ class MotionSynthesisModel(Estimator):
         phase_weight: float = 0.25,
         accept_margin: float = 0.1,
         accept_retries: int = 5,
+        accept_pace_margin: float = 0.03,
+        noise_frames: float = 2.0,
+        foot_pace_s: float = 1.0,
+        foot_smooth_frames: float = 3.0,
+        foot_ik: bool = True,
+        foot_ik_smooth_frames: float = 3.0,
+        smoothness_candidates: tuple[tuple[float, float], ...] | None = ((2.0, 0.0), (0.0, 2.0)),
+        calibration_variants: int = 4,
         random_state: int = 0,
     ) -> None:
+        self.smoothness_candidates = smoothness_candidates
+        self.calibration_variants = calibration_variants
+        self.accept_pace_margin = accept_pace_margin
+        self.foot_ik_smooth_frames = foot_ik_smooth_frames
+        self.foot_ik = foot_ik
+        self.foot_smooth_frames = foot_smooth_frames
+        self.noise_frames = noise_frames
+        self.foot_pace_s = foot_pace_s
         self.inducing = inducing
         self.accept_margin = accept_margin
         self.n_restarts = n_restarts
@@ -518,11 +580,51 @@ class MotionSynthesisModel(Estimator):
             progress("done", 1.0)
         self.n_training_frames_ = int(sum(f.shape[0] for f in frames))
         self.heading_range_ = float(max(np.abs(f[:, -1]).max() for f in frames))
+        rp0 = 6 * s.n_modelled
+        pace = [
+            np.linalg.norm(f[1:, rp0 + 4 : rp0 + 6], axis=1).mean() / s.frame_time for f in frames
+        ]
+        self.pace_range_ = (float(min(pace)), float(max(pace)))
         speeds = np.concatenate([self.window_speeds(f) for f in frames])
         self.speed_range_ = (float(speeds.min()), float(speeds.max()))
-        self.train_seconds_ = time.perf_counter() - began
         self._pack()
+        self._calibrate_smoothness(list(clips))
+        self.train_seconds_ = time.perf_counter() - began
         return self
+
+    def set_params(self, **params: Any) -> MotionSynthesisModel:
+        """:meth:`sklearn.base.BaseEstimator.set_params`; on a fitted model, setting
+        ``noise_frames`` or ``smooth_frames`` also replaces the calibrated pair."""
+        super().set_params(**params)
+        if hasattr(self, "noise_frames_") and {"noise_frames", "smooth_frames"} & set(params):
+            self.noise_frames_, self.smooth_frames_ = self.noise_frames, self.smooth_frames
+        return self
+
+    def _calibrate_smoothness(self, clips: list[BvhClip]) -> None:
+        """Choose ``(noise_frames_, smooth_frames_)`` among ``smoothness_candidates`` by the jerk
+        of a few sampled variants against the training clips' (label-free, like the acceptance
+        test). Correlated innovations without blending keep a run's sharpness (jerk ratio 1.14
+        against 0.64 blended, run_normal seed 0), white noise blended over 2 frames suits a walk
+        (0.90 against 1.45; docs/synthesis.md, issue 16)."""
+        self.noise_frames_, self.smooth_frames_ = self.noise_frames, self.smooth_frames
+        candidates = list(self.smoothness_candidates or [])
+        if len(candidates) < 2 or self.calibration_variants <= 0:
+            return
+        s = self.structure_
+        n_frames = max(8, round(float(np.mean([c.n_frames for c in clips]))))
+        target = float(np.mean([_jerk(c, s.cm_per_unit) for c in clips]))
+        best, best_cost = candidates[0], np.inf
+        for noise_frames, smooth_frames in candidates:
+            self.noise_frames_, self.smooth_frames_ = float(noise_frames), float(smooth_frames)
+            rng = np.random.default_rng(self.random_state)
+            got = [
+                _jerk(self.sample(n_frames, rng), s.cm_per_unit)
+                for _ in range(self.calibration_variants)
+            ]
+            cost = abs(math.log(max(float(np.mean(got)), 1e-12) / max(target, 1e-12)))
+            if cost < best_cost:
+                best, best_cost = (float(noise_frames), float(smooth_frames)), cost
+        self.noise_frames_, self.smooth_frames_ = best
 
     # --- sampling ---------------------------------------------------------------------------
     def _pack(self) -> None:
@@ -656,6 +758,14 @@ class MotionSynthesisModel(Estimator):
         else:
             betas = self._mean_betas
         xi = rng.standard_normal((n_frames, int(self._packed["out_off"][-1])))
+        noise_frames = getattr(self, "noise_frames_", self.noise_frames)
+        if noise_frames > 0:
+            # Temporally correlated innovations (unit variance per frame): the noise is smooth,
+            # the learned dynamics keep their sharpness (no blending of the whole signal).
+            from scipy.ndimage import gaussian_filter1d
+
+            xi = gaussian_filter1d(xi, noise_frames, axis=0, mode="wrap")
+            xi *= math.sqrt(2.0 * math.sqrt(math.pi) * noise_frames)
         xi *= self.noise_scale
         if self.phase_weight > 0:
             # The phase clock: a training clip's start phase, a tempo within the training range.
@@ -754,17 +864,29 @@ class MotionSynthesisModel(Estimator):
         lo, hi = self.speed_range_
         lo, hi = lo * (1.0 - self.accept_margin), hi * (1.0 + self.accept_margin)
         w = self.window_speeds(frames)
-        return float(max(0.0, lo - w.min(), w.max() - hi))
+        violation = max(0.0, lo - w.min(), w.max() - hi)
+        if self.accept_pace_margin >= 0:
+            rp0 = 6 * self.structure_.n_modelled
+            step = np.linalg.norm(frames[1:, rp0 + 4 : rp0 + 6], axis=1)
+            pace = float(step.mean()) / self.structure_.frame_time
+            p_lo, p_hi = self.pace_range_
+            p_lo, p_hi = (
+                p_lo * (1.0 - self.accept_pace_margin),
+                p_hi * (1.0 + self.accept_pace_margin),
+            )
+            violation = max(violation, p_lo - pace, pace - p_hi)
+        return float(violation)
 
     def _smoothed(self, frames: FloatArray) -> FloatArray:
         from scipy.ndimage import gaussian_filter1d
 
         frames = frames.copy()
         jm = self.structure_.n_modelled
-        if self.smooth_frames > 0:
+        smooth_frames = getattr(self, "smooth_frames_", self.smooth_frames)
+        if smooth_frames > 0:
             cols = np.r_[0 : 3 * jm, 6 * jm : frames.shape[1]]
             frames[:, cols] = gaussian_filter1d(
-                frames[:, cols], self.smooth_frames, axis=0, mode="nearest"
+                frames[:, cols], smooth_frames, axis=0, mode="nearest"
             )
         return frames
 
@@ -842,7 +964,14 @@ class MotionSynthesisModel(Estimator):
             frames[1:, 6 * jm + 6] = np.diff(yaw)
         motion = self.motion_from_frames(frames)
         if foot_cleanup:
-            motion = clean_foot_contacts(motion, self.structure_)
+            motion = clean_foot_contacts(
+                motion,
+                self.structure_,
+                keep_pace_s=self.foot_pace_s,
+                smooth_frames=self.foot_smooth_frames,
+                ik=self.foot_ik,
+                ik_smooth_frames=self.foot_ik_smooth_frames,
+            )
         clip = to_clip(self.structure_, motion.local, motion.root_rot, motion.root_pos)
         clip = compact_clip(clip, self.structure_) if compact else clip
         accepted = best_violation == 0.0
@@ -864,6 +993,8 @@ class MotionSynthesisModel(Estimator):
             train_seconds=self.train_seconds_,
             heading_range=self.heading_range_,
             speed_range=list(self.speed_range_),
+            pace_range=list(self.pace_range_),
+            smoothness=[self.noise_frames_, self.smooth_frames_],
             phase_tempo=self.phase_tempo_.tolist(),
             phase_start=self.phase_start_.tolist(),
             n_training_frames=self.n_training_frames_,
@@ -904,6 +1035,9 @@ class MotionSynthesisModel(Estimator):
             model.heading_range_ = float(meta["heading_range"])
             lo, hi = meta["speed_range"]
             model.speed_range_ = (float(lo), float(hi))
+            p_lo, p_hi = meta["pace_range"]
+            model.pace_range_ = (float(p_lo), float(p_hi))
+            model.noise_frames_, model.smooth_frames_ = map(float, meta["smoothness"])
             model.phase_tempo_ = np.asarray(meta["phase_tempo"], dtype=np.float64)
             model.phase_start_ = np.asarray(meta["phase_start"], dtype=np.float64)
             expected = {f"{u.name}/{st}" for u in model.units_ for st in (2, 3, 4)}

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import pytest
 from typer.testing import CliRunner
@@ -54,6 +55,53 @@ def test_eval_synthesis_meets_the_targets(
     assert all(report["targets"].values()), report["targets"]
     assert (tmp_path / "pca_variants.png").stat().st_size > 0
     assert len(list((tmp_path / "variants").glob("*.bvh"))) == 20
+    _realism(kind, seed, report)
+    assert (tmp_path / "realism.png").stat().st_size > 0
+
+
+def _realism(kind: str, seed: int, report: dict[str, Any]) -> None:
+    """Issue 16's realism targets that the model reaches (docs/synthesis.md), each against the
+    takes' own figure of the same run; the figures are printed (``pytest -s``)."""
+    r = report["realism"]
+    speed, copies = r["root_speed_cm_s"], r["longest_copied_stretch"]
+    slide = report["foot_slide_cm_per_s"]
+    two = r["two_sample"]
+    print(
+        f"\n{kind} seed {seed}: speed {min(speed['variants']):.0f}-{max(speed['variants']):.0f}"
+        f" (takes {speed['training']['min']:.0f}-{speed['training']['max']:.0f}),"
+        f" in range {speed['share_in_range']:.2f}; pca1 {report['pca1_std_ratio']:.3f};"
+        f" jerk {report['jerk_ratio']:.2f}; slide {slide['variants']:.1f}"
+        f" (takes {slide['training']:.1f}); variation {report['variation']:.1f}"
+        f" (takes {report['variation_training']:.1f}); copied {copies['max_variants']}"
+        f" (takes {copies['training']['max']:.0f}); class kept {report['class_kept']:.2f};"
+        f" two-sample {two['variants']['accuracy']:.2f} (Perlin {two['perlin']['accuracy']:.2f},"
+        f" takes vs takes {two['takes_vs_takes']['accuracy']:.2f})"
+    )
+    targets = report["realism_targets"]
+    for key in REACHED[kind]:
+        assert targets[key], (key, targets)
+    # Not reached (docs/synthesis.md, "Issue 16"): run's pace for every variant (one of 20 at
+    # seeds 2-4 below the takes' range: 277-288 cm/s against 291), run's amplitude
+    # (0.88-0.92 against the target 0.95) and the two-sample accuracy of both sets (0.76-0.88
+    # against 0.65; takes against takes 0.60-0.62 / 0.77): asserted where they are, so that a
+    # regression shows.
+    assert speed["share_in_range"] >= 0.95
+    assert report["pca1_std_ratio"] >= 0.85
+    assert two["variants"]["accuracy"] <= 0.95
+
+
+NOVELTY = ["variation_ge_1.2x_training", "copied_le_takes_longest", "class_kept_1"]
+REACHED: dict[str, list[str]] = {
+    "walk": [
+        *NOVELTY,
+        "speed_all_in_range_5pc",
+        "pca1_std_ratio_ge_0.95",
+        "jerk_ratio_0.85_1.15",
+        "foot_slide_le_training",
+    ],
+    "run": [*NOVELTY, "jerk_ratio_0.85_1.15", "foot_slide_le_training"],
+}
+"""Issue 16's targets (``realism_targets``) that the model reaches on each set."""
 
 
 @pytest.mark.data
