@@ -204,22 +204,10 @@ class SequenceStore:
 
         ``weights`` (n, d), optional: the query's step-cost weights (see the module docstring).
         """
-        if rows is None:
-            rows = np.arange(len(self), dtype=np.int64)
         q = np.ascontiguousarray(query, dtype=np.float64)
         if q.ndim != 2 or q.shape[1] != self.dims or q.shape[0] == 0:
             raise ValueError(f"query must be (frames, {self.dims}), got {q.shape}")
-        out: FloatArray = _band_dtw_many(
-            q,
-            self.flat,
-            self.offsets,
-            np.ascontiguousarray(rows, dtype=np.int64),
-            max(0, int(window)),
-            squared,
-            _query_weights(weights, q.shape),
-            np.empty((self.dims, 0)),
-        )
-        return out
+        return self._run(q, rows, window, squared, weights, np.empty((self.dims, 0)))
 
     def distances_extended(
         self,
@@ -236,8 +224,6 @@ class SequenceStore:
         ``query`` (n, d + u) is already extended, ``weights`` (n, d + u) weigh its dimensions
         and ``basis`` has shape (d, u): see :mod:`indexer.weighted_steps`.
         """
-        if rows is None:
-            rows = np.arange(len(self), dtype=np.int64)
         b = np.ascontiguousarray(basis, dtype=np.float64)
         q = np.ascontiguousarray(query, dtype=np.float64)
         if (
@@ -249,6 +235,20 @@ class SequenceStore:
                 f"basis must be ({self.dims}, u) and the query (frames, {self.dims} + u), "
                 f"got {b.shape} and {q.shape}"
             )
+        return self._run(q, rows, window, squared, weights, b)
+
+    def _run(
+        self,
+        q: FloatArray,
+        rows: NDArray[np.int64] | None,
+        window: int,
+        squared: bool,
+        weights: AnyFloats | None,
+        basis: FloatArray,
+    ) -> FloatArray:
+        """The kernel call both public methods share, on a checked query."""
+        if rows is None:
+            rows = np.arange(len(self), dtype=np.int64)
         out: FloatArray = _band_dtw_many(
             q,
             self.flat,
@@ -257,6 +257,6 @@ class SequenceStore:
             max(0, int(window)),
             squared,
             _query_weights(weights, q.shape),
-            b,
+            basis,
         )
         return out
