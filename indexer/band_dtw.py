@@ -28,7 +28,7 @@ _INF = 1e300
 
 @numba.njit(cache=True, nogil=True, fastmath=True)
 def _band_dtw(
-    a: FloatArray, b: FloatArray, window: int, squared: bool, weights: FloatArray
+    a: FloatArray, b: AnyFloats, window: int, squared: bool, weights: FloatArray
 ) -> float:  # pragma: no cover - jitted
     weighted = weights.shape[0] > 0
     n, m = a.shape[0], b.shape[0]

@@ -633,7 +633,8 @@ class IndexBundle:
 
     @property
     def method(self) -> dict[str, Any]:
-        return copy.deepcopy(self._manifest["method"])
+        method: dict[str, Any] = copy.deepcopy(self._manifest["method"])
+        return method
 
     @property
     def metric(self) -> Metric:
@@ -1182,7 +1183,8 @@ class BundleWriter:
 
     @property
     def method(self) -> dict[str, Any]:
-        return copy.deepcopy(self._header["method"])
+        method: dict[str, Any] = copy.deepcopy(self._header["method"])
+        return method
 
     def __len__(self) -> int:
         """Clips in the next version, as it stands."""

@@ -95,3 +95,21 @@ def mapping(
 
     result = bench_mapping(repeats=repeats)
     sys.stdout.write(json.dumps(result, indent=2 if as_json else None) + "\n")
+
+
+@bench_app.command("read")
+def read(
+    files: Annotated[
+        list[Path] | None,
+        typer.Argument(help="BVH files (default: generated sample clips)", exists=True),
+    ] = None,
+    sample: Annotated[int, typer.Option(min=1, max=1000, help="Generated clips")] = 12,
+    repeats: Annotated[int, typer.Option(min=1, help="Passes; medians are reported")] = 5,
+    as_json: JsonOnlyOption = True,
+) -> None:
+    """BVH read + kinematics + mapping + normalisation: the vectorised chain against the
+    line-by-line parser and scipy's Euler conversion, alternating file by file."""
+    from motion.bench_read import bench_read
+
+    result = bench_read(files or (), n_sample=sample, repeats=repeats)
+    sys.stdout.write(json.dumps(result, indent=2 if as_json else None) + "\n")

@@ -1,12 +1,18 @@
-"""Forward kinematics and rotation conversions (all rotation maths goes through scipy).
+"""Forward kinematics and rotation conversions.
 
 BVH convention: a joint's rotation channels, read left to right, are *intrinsic* rotations, so
 ``Zrotation Xrotation Yrotation`` is ``R = Rz · Rx · Ry`` acting on column vectors; scipy's
-upper-case sequences (``"ZXY"``) are exactly that.
+upper-case sequences (``"ZXY"``) are exactly that. Forward kinematics builds those products from
+elementary matrices in numpy (:func:`euler_matrices`, several times faster than scipy's
+``from_euler`` on a clip's worth of angles); every other conversion goes through scipy, which is
+also the reference the tests hold :func:`euler_matrices` to.
 """
 
 from __future__ import annotations
 
+from typing import Literal
+
+import numba
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
@@ -16,8 +22,18 @@ from motion.clip import POSITION_CHANNELS, BvhClip, FloatArray, PointMotion
 END_SITE_SUFFIX = "/End"
 
 
-def local_rotations(clip: BvhClip) -> FloatArray:
+Euler = Literal["numpy", "scipy"]
+
+
+def local_rotations(clip: BvhClip, *, euler: Euler = "numpy") -> FloatArray:
     """Each joint's rotation relative to its parent.
+
+    Parameters
+    ----------
+    clip : BvhClip
+    euler : {"numpy", "scipy"}
+        Who turns the angles into matrices: :func:`euler_matrices`, or scipy's ``from_euler``
+        (the same matrices to rounding, slower; ``mocap bench read``'s baseline).
 
     Returns
     -------
@@ -25,22 +41,71 @@ def local_rotations(clip: BvhClip) -> FloatArray:
     """
     n_frames = clip.n_frames
     out = np.broadcast_to(np.eye(3), (n_frames, len(clip.joints), 3, 3)).copy()
-    # One scipy call per distinct rotation order (usually one for the whole skeleton).
-    by_order: dict[str, list[tuple[int, FloatArray]]] = {}
+    # One conversion per distinct rotation order (usually one for the whole skeleton), its
+    # angles gathered by one fancy index: (frames, joints, axes) columns of the value block.
+    by_order: dict[str, tuple[list[int], list[list[int]]]] = {}
     for j, (joint, cols) in enumerate(zip(clip.joints, clip.channel_slices(), strict=True)):
         order = joint.rotation_order
         if not order:
             continue
-        block = clip.values[:, cols]
-        angles = np.stack(
-            [block[:, joint.channels.index(f"{axis}rotation")] for axis in order], axis=1
-        )
-        by_order.setdefault(order, []).append((j, angles))
-    for order, items in by_order.items():
-        joints = [j for j, _ in items]
-        angles = np.concatenate([a for _, a in items], axis=0)
-        mats = Rotation.from_euler(order, angles, degrees=True).as_matrix()
+        joints, columns = by_order.setdefault(order, ([], []))
+        joints.append(j)
+        columns.append([cols.start + joint.channels.index(f"{axis}rotation") for axis in order])
+    for order, (joints, columns) in by_order.items():
+        angles = clip.values[:, np.array(columns)].transpose(1, 0, 2).reshape(-1, len(order))
+        if euler == "numpy":
+            mats = euler_matrices(angles, order)
+        else:
+            mats = Rotation.from_euler(order, angles, degrees=True).as_matrix()
         out[:, joints] = mats.reshape(len(joints), n_frames, 3, 3).transpose(1, 0, 2, 3)
+    return out
+
+
+def euler_matrices(angles_deg: FloatArray, order: str) -> FloatArray:
+    """Intrinsic Euler angles in degrees to rotation matrices, ``R = R_order[0] · R_order[1] · …``.
+
+    Parameters
+    ----------
+    angles_deg : ndarray of shape (n, len(order))
+    order : str
+        Axes, e.g. ``"ZXY"`` (case-insensitive; always intrinsic, as BVH reads).
+
+    Returns
+    -------
+    ndarray of shape (n, 3, 3)
+    """
+    angles = np.ascontiguousarray(angles_deg, dtype=np.float64)
+    axes = np.array(["XYZ".index(a) for a in order.upper()], dtype=np.int64)
+    return _euler_kernel(angles, axes)
+
+
+@numba.njit(cache=True, nogil=True)
+def _euler_kernel(angles_deg: FloatArray, axes: NDArray[np.int64]) -> FloatArray:
+    """Products of elementary rotations about ``axes`` (0 x, 1 y, 2 z), left to right."""
+    n = angles_deg.shape[0]
+    out = np.zeros((n, 3, 3))
+    m = np.empty((3, 3))
+    tmp = np.empty((3, 3))
+    for i in range(n):
+        for a in range(3):
+            out[i, a, a] = 1.0
+        for k in range(axes.shape[0]):
+            a = axes[k]
+            b, c = (a + 1) % 3, (a + 2) % 3
+            theta = np.deg2rad(angles_deg[i, k])
+            cos, sin = np.cos(theta), np.sin(theta)
+            m[:] = 0.0
+            m[a, a] = 1.0
+            m[b, b] = cos
+            m[c, c] = cos
+            m[b, c] = -sin
+            m[c, b] = sin
+            for r in range(3):
+                for q in range(3):
+                    tmp[r, q] = (
+                        out[i, r, 0] * m[0, q] + out[i, r, 1] * m[1, q] + out[i, r, 2] * m[2, q]
+                    )
+            out[i] = tmp
     return out
 
 
@@ -62,30 +127,54 @@ def local_translations(clip: BvhClip) -> FloatArray:
     return out
 
 
-def global_transforms(clip: BvhClip) -> tuple[FloatArray, FloatArray]:
-    """World rotation and position of every joint in every frame.
+def global_transforms(clip: BvhClip, *, euler: Euler = "numpy") -> tuple[FloatArray, FloatArray]:
+    """World rotation and position of every joint in every frame (``euler``: see
+    :func:`local_rotations`).
 
     Returns
     -------
     rotations : ndarray of shape (n_frames, n_joints, 3, 3)
     positions : ndarray of shape (n_frames, n_joints, 3)
     """
-    local_r = local_rotations(clip)
+    local_r = local_rotations(clip, euler=euler)
     local_t = local_translations(clip)
+    parents = np.array([j.parent for j in clip.joints], dtype=np.int64)
+    return _chain_transforms(local_r, local_t, parents)
+
+
+@numba.njit(cache=True, nogil=True)
+def _chain_transforms(
+    local_r: FloatArray, local_t: FloatArray, parents: NDArray[np.int64]
+) -> tuple[FloatArray, FloatArray]:
+    """World rotations and positions from local ones, parents before children (numpy's stacked
+    3×3 products cost about a microsecond each; here a clip takes a few tens of them)."""
+    n_frames, n_joints = local_r.shape[0], local_r.shape[1]
     world_r = np.empty_like(local_r)
     world_p = np.empty_like(local_t)
-    for j, joint in enumerate(clip.joints):
-        p = joint.parent
-        if p < 0:
-            world_r[:, j] = local_r[:, j]
-            world_p[:, j] = local_t[:, j]
-        else:
-            world_r[:, j] = world_r[:, p] @ local_r[:, j]
-            world_p[:, j] = world_p[:, p] + np.einsum("fab,fb->fa", world_r[:, p], local_t[:, j])
+    for f in range(n_frames):
+        for j in range(n_joints):
+            p = parents[j]
+            if p < 0:
+                world_r[f, j] = local_r[f, j]
+                world_p[f, j] = local_t[f, j]
+                continue
+            for a in range(3):
+                for b in range(3):
+                    acc = 0.0
+                    for k in range(3):
+                        acc += world_r[f, p, a, k] * local_r[f, j, k, b]
+                    world_r[f, j, a, b] = acc
+                world_p[f, j, a] = world_p[f, p, a] + (
+                    world_r[f, p, a, 0] * local_t[f, j, 0]
+                    + world_r[f, p, a, 1] * local_t[f, j, 1]
+                    + world_r[f, p, a, 2] * local_t[f, j, 2]
+                )
     return world_r, world_p
 
 
-def forward_kinematics(clip: BvhClip, *, end_sites: bool = True) -> PointMotion:
+def forward_kinematics(
+    clip: BvhClip, *, end_sites: bool = True, euler: Euler = "numpy"
+) -> PointMotion:
     """World positions of all joints (and End Sites, named ``<joint>/End``) for all frames.
 
     Parameters
@@ -93,6 +182,8 @@ def forward_kinematics(clip: BvhClip, *, end_sites: bool = True) -> PointMotion:
     clip : BvhClip
     end_sites : bool
         Also return End Site positions.
+    euler : {"numpy", "scipy"}
+        See :func:`local_rotations`.
 
     Returns
     -------
@@ -100,7 +191,7 @@ def forward_kinematics(clip: BvhClip, *, end_sites: bool = True) -> PointMotion:
         ``positions`` of shape (n_frames, n_points, 3) in the file's units and axes, with
         ``parents`` giving the hierarchy.
     """
-    world_r, world_p = global_transforms(clip)
+    world_r, world_p = global_transforms(clip, euler=euler)
     names = clip.joint_names
     parents = [j.parent for j in clip.joints]
     points = [world_p]

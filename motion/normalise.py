@@ -19,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -199,25 +200,56 @@ def retarget(positions: FloatArray) -> FloatArray:
     -------
     ndarray of shape (n_frames, 20, 3)
     """
+    order = np.array(skeleton.hierarchy_order(), dtype=np.int64)
+    parents = np.array(skeleton.PARENTS, dtype=np.int64)
+    rest = np.asarray(skeleton.REST_DIRECTIONS, dtype=np.float64)
+    lengths = np.asarray(skeleton.BONE_LENGTHS_CM, dtype=np.float64)
+    return _retarget_kernel(np.ascontiguousarray(positions), order, parents, rest, lengths)
+
+
+@numba.njit(cache=True, nogil=True)
+def _retarget_kernel(
+    positions: FloatArray,
+    order: NDArray[np.int64],
+    parents: NDArray[np.int64],
+    rest: FloatArray,
+    lengths: FloatArray,
+) -> FloatArray:
+    """:func:`retarget` joint by joint (numpy's per-bone calls cost more than the arithmetic)."""
+    n_frames = positions.shape[0]
     out = np.empty_like(positions)
     directions = np.zeros_like(positions)
-    out[:, skeleton.ROOT] = positions[:, skeleton.ROOT]
-    for j in skeleton.hierarchy_order():
-        p = skeleton.PARENTS[j]
+    degenerate = np.zeros(n_frames, dtype=np.bool_)
+    for j in order:
+        p = parents[j]
         if p < 0:
+            out[:, j] = positions[:, j]
             continue
-        bone = positions[:, j] - positions[:, p]
-        length = np.linalg.norm(bone, axis=1, keepdims=True)
-        unit = np.divide(bone, length, out=np.zeros_like(bone), where=length > _DEGENERATE)
-        degenerate = length[:, 0] <= _DEGENERATE
-        if degenerate.any():
-            fallback = directions[:, p] if skeleton.PARENTS[p] >= 0 else None
-            if fallback is None or not np.any(fallback[degenerate]):
-                unit[degenerate] = skeleton.REST_DIRECTIONS[j]
+        any_fallback = False
+        for f in range(n_frames):
+            bx = positions[f, j, 0] - positions[f, p, 0]
+            by = positions[f, j, 1] - positions[f, p, 1]
+            bz = positions[f, j, 2] - positions[f, p, 2]
+            length = np.sqrt(bx * bx + by * by + bz * bz)
+            degenerate[f] = length <= _DEGENERATE
+            if degenerate[f]:
+                any_fallback = any_fallback or (
+                    directions[f, p, 0] != 0.0
+                    or directions[f, p, 1] != 0.0
+                    or directions[f, p, 2] != 0.0
+                )
             else:
-                unit[degenerate] = fallback[degenerate]
-        directions[:, j] = unit
-        out[:, j] = out[:, p] + unit * skeleton.BONE_LENGTHS_CM[j]
+                directions[f, j, 0] = bx / length
+                directions[f, j, 1] = by / length
+                directions[f, j, 2] = bz / length
+        # A degenerate bone continues its parent bone (when that one is a bone and points
+        # somewhere in the degenerate frames), else takes the rest direction.
+        use_parent = parents[p] >= 0 and any_fallback
+        for f in range(n_frames):
+            for a in range(3):
+                if degenerate[f]:
+                    directions[f, j, a] = directions[f, p, a] if use_parent else rest[j, a]
+                out[f, j, a] = out[f, p, a] + directions[f, j, a] * lengths[j]
     return out
 
 

@@ -180,7 +180,8 @@ class _Body:
 def _build_body(perf: _Performer) -> _Body:
     def scaled(offset: tuple[float, float, float], group: str) -> FloatArray:
         # Rounded as written, and + 0.0 turns the mirrored -0.0 into 0.0.
-        return np.round(np.array(offset) * perf.segments[group], DECIMALS) + 0.0
+        rounded: FloatArray = np.round(np.array(offset) * perf.segments[group], DECIMALS) + 0.0
+        return rounded
 
     offsets: dict[str, FloatArray] = {}
     for spec in HIERARCHY:

@@ -9,9 +9,11 @@ Sites, several roots, ``#``/``//`` comments and blank lines anywhere. Every malf
 
 from __future__ import annotations
 
+import io
 import math
 import os
 import re
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -54,21 +56,24 @@ class _Tokens:
     def error(self, reason: str, line: int | None = None) -> MotionFormatError:
         return MotionFormatError(reason, file=self.file, line=line or self.line())
 
+    # The three below run once per token: each tests the buffer before calling _fill.
     def line(self) -> int:
-        return self.buffer_line if self._fill() else self.last_line
+        return self.buffer_line if self.buffer or self._fill() else self.last_line
 
     def peek(self) -> str | None:
-        return self.buffer[-1] if self._fill() else None
+        return self.buffer[-1] if self.buffer or self._fill() else None
 
     def next(self, what: str) -> str:
-        if not self._fill():
-            raise self.error(f"unexpected end of HIERARCHY, expected {what}")
-        return self.buffer.pop()
+        if self.buffer or self._fill():
+            return self.buffer.pop()
+        raise self.error(f"unexpected end of HIERARCHY, expected {what}")
 
     def expect(self, literal: str) -> None:
-        line = self.line()
-        tok = self.next(repr(literal))
-        if tok.upper() != literal.upper():
+        if not (self.buffer or self._fill()):
+            raise self.error(f"unexpected end of HIERARCHY, expected {literal!r}")
+        line = self.buffer_line
+        tok = self.buffer.pop()
+        if tok != literal and tok.upper() != literal.upper():
             raise self.error(f"expected {literal!r}, found {tok!r}", line)
 
     def rest_of_line(self, what: str) -> str:
@@ -286,9 +291,43 @@ def _convert(
     return block
 
 
+def _parse_block(
+    lines: list[str], start: int, frames: int, n_channels: int, limits: ReadLimits
+) -> FloatArray | None:
+    """The whole frame block in one C-level parse, or None when anything about it is unusual.
+
+    ``np.loadtxt`` reads a well-formed block several times faster than converting token lists;
+    on None the line-by-line parser runs and names the line that is wrong.
+    """
+    block = lines[start:]
+    if not n_channels or not block or max(map(len, block)) > limits.max_line_chars:
+        return None
+    text = "\n".join(block)
+    if "//" in text:  # loadtxt has a fast path for one comment marker only
+        return None
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # "input contained no data"
+            values = np.loadtxt(io.StringIO(text), dtype=np.float64, comments="#", ndmin=2)
+    except ValueError:
+        return None
+    if values.shape != (frames, n_channels) or not np.isfinite(values).all():
+        return None
+    return values
+
+
 def _parse_values(
-    lines: list[str], start: int, frames: int, n_channels: int, file: str, limits: ReadLimits
+    lines: list[str],
+    start: int,
+    frames: int,
+    n_channels: int,
+    file: str,
+    limits: ReadLimits,
+    vectorised: bool = True,
 ) -> FloatArray:
+    fast = _parse_block(lines, start, frames, n_channels, limits) if vectorised else None
+    if fast is not None:
+        return fast
     # A row of n values takes at least 2n characters with its separators, so a short file that
     # declares many frames cannot make us allocate more than its own text could fill.
     if n_channels:
@@ -342,7 +381,11 @@ def _is_float(token: str) -> bool:
 
 
 def read_bvh(
-    source: Source, *, name: str | None = None, limits: ReadLimits = DEFAULT_LIMITS
+    source: Source,
+    *,
+    name: str | None = None,
+    limits: ReadLimits = DEFAULT_LIMITS,
+    vectorised: bool = True,
 ) -> BvhClip:
     """Read a BVH file (a path, or the raw bytes of an upload).
 
@@ -352,6 +395,10 @@ def read_bvh(
     name : str, optional
         Name used in error messages (defaults to the path, or ``<upload>`` for bytes).
     limits : ReadLimits
+    vectorised : bool
+        Parse a well-formed frame block in one ``np.loadtxt`` call (anything unusual falls back
+        to the line-by-line parser, which names the bad line); False: line by line only, the
+        same values (``mocap bench read``'s baseline).
 
     Returns
     -------
@@ -380,7 +427,9 @@ def read_bvh(
     frames, frame_time, data_start = _motion_header(
         lines, motion_at + 1, file, limits, parser.n_channels
     )
-    values = _parse_values(lines, data_start, frames, parser.n_channels, file, limits)
+    values = _parse_values(
+        lines, data_start, frames, parser.n_channels, file, limits, vectorised=vectorised
+    )
     return BvhClip(joints=joints, values=values, frame_time=frame_time)
 
 

@@ -10,6 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from motion.clip import BvhClip, BvhJoint
 from motion.kinematics import (
+    euler_matrices,
     euler_to_expmap,
     expmap_to_euler,
     forward_kinematics,
@@ -118,6 +119,27 @@ def test_fk_of_a_hand_computed_two_joint_chain(
 
 
 # ----------------------------------------------------------------------------- FK vs reference
+
+
+@pytest.mark.parametrize("order", [*ORDERS, "X", "ZY", "zxy", "XYX"])
+def test_euler_matrices_equal_scipys_intrinsic_rotations(order: str) -> None:
+    angles = np.random.default_rng(len(order)).uniform(-720, 720, (500, len(order)))
+    expected = Rotation.from_euler(order.upper(), angles, degrees=True).as_matrix()
+    np.testing.assert_allclose(euler_matrices(angles, order), expected, atol=1e-12)
+
+
+def test_euler_matrices_of_no_axes_are_identities() -> None:
+    np.testing.assert_array_equal(
+        euler_matrices(np.zeros((4, 0)), ""), np.tile(np.eye(3), (4, 1, 1))
+    )
+
+
+@pytest.mark.parametrize("order", ORDERS)
+def test_fk_through_numpy_and_through_scipy_agree(order: str) -> None:
+    root = ("Xposition", "Yposition", "Zposition", *rotations_in(order))
+    clip = chain_clip([root, *[rotations_in(order)] * 4], seed=7)
+    fast, reference = forward_kinematics(clip), forward_kinematics(clip, euler="scipy")
+    np.testing.assert_allclose(fast.positions, reference.positions, atol=1e-9)
 
 
 @pytest.mark.parametrize("order", ORDERS)

@@ -257,6 +257,22 @@ def test_random_text_reads_or_fails_with_a_format_error(text: str) -> None:
     assert_valid_outcome(data, read_within_bounds(data))
 
 
+def _outcome(data: bytes, *, vectorised: bool) -> tuple[str, object]:
+    try:
+        clip = read_bvh(data, name="fuzz.bvh", vectorised=vectorised)
+    except MotionFormatError as exc:
+        return "error", (type(exc).__name__, str(exc))
+    return "clip", clip.values.tobytes()
+
+
+@settings(FUZZ_SETTINGS, max_examples=400)
+@given(data=mutated_files())
+def test_the_vectorised_frame_block_reads_as_the_line_by_line_parser_does(data: bytes) -> None:
+    """Same values bit for bit, or the same error at the same line: a block np.loadtxt cannot
+    take whole goes to the line-by-line parser."""
+    assert _outcome(data, vectorised=True) == _outcome(data, vectorised=False)
+
+
 # ----------------------------------------------------------------------------- (c) kinematics
 
 MODERATE = st.floats(min_value=-1000, max_value=1000, allow_nan=False)
