@@ -21,6 +21,12 @@ RUN /opt/venv/bin/pip install --upgrade pip \
     && /opt/venv/bin/pip install . \
     && /opt/venv/bin/mocap --help > /dev/null
 
+# The viewer's three.js, from package-lock.json (served by the API, never from a CDN).
+FROM node:20-slim AS viewer
+WORKDIR /src
+COPY package.json package-lock.json ./
+RUN npm ci --no-audit --no-fund
+
 FROM python:3.11-slim AS runtime
 # libgomp: OpenMP runtime of faiss-cpu and scikit-learn wheels.
 RUN apt-get update \
@@ -31,7 +37,9 @@ RUN apt-get update \
     && mkdir -p /srv/mocap/data /srv/mocap/library \
     && chown -R mocap:mocap /srv/mocap
 COPY --from=build /opt/venv /opt/venv
+COPY --from=viewer /src/node_modules /opt/node_modules
 ENV PATH=/opt/venv/bin:$PATH \
+    MOCAP_NODE_MODULES=/opt/node_modules \
     PYTHONUNBUFFERED=1 \
     NUMBA_CACHE_DIR=/tmp/numba-cache \
     MOCAP_DATA_DIR=/srv/mocap/data \

@@ -16,13 +16,19 @@ $(BIN)/mocap: pyproject.toml
 	$(BIN)/pip install --quiet -e '.[dev]'
 	@touch $@
 
-setup: $(BIN)/mocap
+# The viewer's three.js (package.json), served by the API from node_modules/ (docs/viewer.md).
+node_modules/.package-lock.json: package-lock.json
+	npm ci --no-audit --no-fund
+	@touch $@
+
+setup: $(BIN)/mocap node_modules/.package-lock.json
 
 demo: demo-library
 	@test -s var/demo-key || $(BIN)/mocap keys create --name demo --scope search \
 		--scope ingest --scope jobs --scope admin --token-file var/demo-key > /dev/null
 	@echo "API key (also in var/demo-key): $$(cat var/demo-key)"
-	@echo "serving http://127.0.0.1:$(PORT) (Ctrl-C stops); try the curl search in the README"
+	@echo "serving http://127.0.0.1:$(PORT) (Ctrl-C stops): the viewer is http://127.0.0.1:$(PORT)/;"
+	@echo "try the curl search in the README"
 	$(BIN)/mocap serve --index $(INDEX) --port $(PORT)
 
 demo-library: setup
@@ -32,11 +38,16 @@ demo-library: setup
 	$(BIN)/mocap index build $(SAMPLE) --index $(INDEX) --labels $(SAMPLE)/labels.csv
 	$(BIN)/mocap search $(SAMPLE)/wave_03.bvh --index $(INDEX) -k 10
 
+# Both cores: pytest-xdist runs test files side by side (a file's tests stay on one worker, so
+# module fixtures such as a built index are made once); TEST_WORKERS=0 runs them in-process.
+TEST_WORKERS ?= 2
+PYTEST := $(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile
+
 test: setup lint
-	$(BIN)/python -m pytest -m "not data" -q
+	$(PYTEST) -m "not data"
 
 test-data: setup
-	$(BIN)/python -m pytest -m data -q
+	$(PYTEST) -m data
 
 lint: setup
 	$(BIN)/ruff check .

@@ -48,6 +48,10 @@ class Settings(BaseSettings):
     jobs: JobsSettings = Field(default_factory=JobsSettings)
     index_reload_s: float = Field(2.0, gt=0, description="How often to look for a new bundle")
     correction_model: Path | None = Field(None, description="Posture-correction model for streams")
+    node_modules: Path | None = Field(
+        None,
+        description="Where `npm ci` installed the viewer's three.js (default: the checkout's)",
+    )
 
     max_upload_bytes: int = Field(16 * 1024 * 1024, ge=1024)
     max_model_upload_bytes: int = Field(

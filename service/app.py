@@ -26,7 +26,7 @@ from service.errors import install_error_handlers
 from service.index_holder import IndexHolder
 from service.metrics import Metrics, MetricsMiddleware
 from service.rate_limit import RateLimiter
-from service.routers import clips, health, jobs, library, search, stream
+from service.routers import clips, health, jobs, library, search, stream, viewer
 from service.state import AppState
 from worker.jobs.runtime import start_jobs_runtime
 
@@ -152,6 +152,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         stream.router,
     ):
         app.include_router(router)
+    viewer.install(app)  # the browser viewer, /viewer/ (docs/viewer.md)
     app.add_middleware(MetricsMiddleware, metrics=metrics)
     slack = 64 * 1024  # multipart framing around the files
     app.add_middleware(
