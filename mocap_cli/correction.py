@@ -43,42 +43,99 @@ def train(
     ] = 600,
     definition_offsets: DefinitionOffsetsOption = 0.0,
     seed: Annotated[int, typer.Option()] = 0,
+    simulate: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--simulate",
+            help="Noise families to sample the clips' captures from: 'all', 'current' or "
+            "FAMILY=WEIGHT (repeatable, in order; weight 0 leaves a family out). See "
+            "`mocap correction families`",
+        ),
+    ] = None,
+    validate_family: Annotated[
+        str | None,
+        typer.Option(
+            "--validate-family",
+            help="Simulate the validation clips with this family (leave-one-family-out)",
+        ),
+    ] = None,
+    pairs_weight: Annotated[
+        int, typer.Option(min=1, max=100, help="Repeat the --pairs pairs this often in training")
+    ] = 1,
 ) -> None:
-    """Fit the GP prior on simulated (or given) pairs and choose the energy units.
+    """Fit the GP prior on simulated (and/or given) pairs and choose the energy units.
 
-    Without --validation every fifth clip (every fifth pair with --pairs) is held out.
+    Without --validation every fifth clip (every fifth pair with --pairs) is held out. Clips and
+    --pairs together mix the user's pairs (weighted by --pairs-weight) with the simulated ones.
     """
     from motion.formats import format_suffixes, motion_files
+    from worker.correction.errors import NoiseFamilyError
+    from worker.correction.noise.families import (
+        FAMILIES,
+        parse_weights,
+        simulate_family_pairs,
+    )
     from worker.correction.simulator import SimulatorConfig
     from worker.correction.split import TRAIN_CAMERAS, VALIDATION_CAMERAS
     from worker.correction.training import load_pairs, simulate_pairs, train_model
 
+    weights = parse_weights(simulate) if simulate else None
+    if validate_family is not None and validate_family not in FAMILIES:
+        raise NoiseFamilyError(f"unknown noise family {validate_family!r}")
+    train_pairs: list[Any] = []
+    val_pairs: list[Any] = []
+    info: dict[str, Any] = {}
     if pairs is not None:
         every = load_pairs(pairs)
-        train_pairs = [p for i, p in enumerate(every) if i % 5 != 4] or every
-        val_pairs = [p for i, p in enumerate(every) if i % 5 == 4]
-        info: dict[str, Any] = {"source": "pairs", "pairs_dir": str(pairs)}
-    else:
-        clean = format_suffixes(*CLEAN_FORMATS)
-        files = motion_files(clips or [], clean)
-        if not files:
-            raise typer.BadParameter("give clean clips, or --pairs DIR")
+        own_train = [p for i, p in enumerate(every) if i % 5 != 4] or every
+        train_pairs += own_train * pairs_weight
+        val_pairs += [p for i, p in enumerate(every) if i % 5 == 4]
+        info.update({"source": "pairs", "pairs_dir": str(pairs), "pairs_weight": pairs_weight})
+    clean = format_suffixes(*CLEAN_FORMATS)
+    files = motion_files(clips or [], clean)
+    if not files and pairs is None:
+        raise typer.BadParameter("give clean clips, or --pairs DIR")
+    if files:
         held = motion_files(validation or [], clean)
         if not held:
             held = [f for i, f in enumerate(files) if i % 5 == 4]
             files = [f for i, f in enumerate(files) if i % 5 != 4]
         sim = SimulatorConfig(definition_offsets=definition_offsets)
-        train_pairs = simulate_pairs(files, TRAIN_CAMERAS, config=sim, seed=seed, progress=True)
-        val_pairs = simulate_pairs(
-            held, VALIDATION_CAMERAS, config=sim, seed=seed + 500_000, progress=True
+        if weights is None:
+            train_pairs += simulate_pairs(
+                files, TRAIN_CAMERAS, config=sim, seed=seed, progress=True
+            )
+        else:
+            train_pairs += simulate_family_pairs(
+                files, TRAIN_CAMERAS, weights=weights, seed=seed, progress=True
+            )
+        if weights is None and validate_family is None:
+            val_pairs += simulate_pairs(
+                held, VALIDATION_CAMERAS, config=sim, seed=seed + 500_000, progress=True
+            )
+        else:
+            val_pairs += simulate_family_pairs(
+                held,
+                VALIDATION_CAMERAS,
+                weights=weights or parse_weights([]),
+                force=validate_family,
+                seed=seed + 500_000,
+                progress=True,
+            )
+        info.update(
+            {
+                "source": "pairs+simulated" if pairs is not None else "simulated",
+                "train_clips": [f.name for f in files],
+                "validation_clips": [f.name for f in held],
+                "cameras": [c.label() for c in TRAIN_CAMERAS],
+                "definition_offsets": definition_offsets,
+                "noise_weights": weights,
+                "validation_family": validate_family,
+                "trained_families": None
+                if weights is None
+                else sorted(n for n, w in weights.items() if w > 0),
+            }
         )
-        info = {
-            "source": "simulated",
-            "train_clips": [f.name for f in files],
-            "validation_clips": [f.name for f in held],
-            "cameras": [c.label() for c in TRAIN_CAMERAS],
-            "definition_offsets": definition_offsets,
-        }
     fitted = train_model(
         train_pairs,
         validation=val_pairs,
@@ -95,6 +152,24 @@ def train(
         **{k: v for k, v in fitted.training.items() if "clips" not in k},
     }
     sys.stdout.write(json.dumps(summary, indent=2) + "\n")
+
+
+@correction_app.command("families")
+def families() -> None:
+    """The noise families the simulator samples from (JSON: name, axis, what, motivated by)."""
+    from worker.correction.noise.families import CURRENT, FAMILY_LIST
+
+    rows = [
+        {
+            "name": f.name,
+            "axis": f.axis,
+            "current": CURRENT[f.axis] == f.name,
+            "description": f.description,
+            "motivated_by": f.motivated_by,
+        }
+        for f in FAMILY_LIST
+    ]
+    sys.stdout.write(json.dumps(rows, indent=2, ensure_ascii=False) + "\n")
 
 
 def correct(
@@ -135,6 +210,18 @@ def eval_correction(
     as_json: FullJsonOption = False,
     definition_offsets: DefinitionOffsetsOption = 0.0,
     seed: Annotated[int, typer.Option()] = 9000,
+    noise_family: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--noise-family",
+            help="Also simulate the clips with this family on its axis and the other axes "
+            "drawn from --simulate (repeatable): the held-out figure of leave-one-family-out",
+        ),
+    ] = None,
+    simulate_weights: Annotated[
+        list[str] | None,
+        typer.Option("--simulate", help="Weights of the other axes for --noise-family"),
+    ] = None,
 ) -> None:
     """Raw vs corrected error, the ablation of thesis Table 5.3, per-joint error and frames/s.
 
@@ -171,6 +258,33 @@ def eval_correction(
             "definition_offsets": definition_offsets,
             **evaluate_pairs(simulated, loaded, out_dir=out, progress=True),
         }
+    if noise_family:
+        from worker.correction.noise.families import FAMILIES, parse_weights
+        from worker.correction.noise.families import simulate_family_pairs as family_pairs
+
+        if not clean:
+            raise typer.BadParameter("--noise-family needs clean clips to simulate")
+        weights = parse_weights(simulate_weights or ["all"])
+        result["families"] = {}
+        for family in noise_family:
+            if family not in FAMILIES:
+                from worker.correction.errors import NoiseFamilyError
+
+                raise NoiseFamilyError(f"unknown noise family {family!r}")
+            held = family_pairs(
+                clean, EVAL_CAMERAS, weights=weights, force=family, seed=seed, progress=True
+            )
+            result["families"][family] = {
+                "cameras": [c.label() for c in EVAL_CAMERAS],
+                "other_axes_weights": weights,
+                **evaluate_pairs(
+                    held,
+                    loaded,
+                    out_dir=None if out is None else out / f"family-{family}",
+                    progress=True,
+                    target_ratio=0.65,
+                ),
+            }
     if pairs is not None:
         given = load_pairs(pairs)
         result["pairs"] = evaluate_pairs(
@@ -181,7 +295,7 @@ def eval_correction(
         for f in real_files:
             data = read_kinect_input(f)
             recs.append(Recording(data.positions, data.tracking, data.fps, data.name))
-        result["real"] = evaluate_real(recs, loaded, progress=True)
+        result["real"] = evaluate_real(recs, loaded, progress=True, out_dir=out)
         if clean:
             # Simulated at the real recordings' rate so that jitter compares like with like.
             from worker.correction.simulator import clean_positions

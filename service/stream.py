@@ -212,6 +212,12 @@ class StreamSession:
             "timestamp": timestamp,
             "joints": joints.round(5).tolist(),
             "reconstructed": [int(j) for j in reconstructed],
+            "confidence": np.round(
+                np.asarray(
+                    result.confidence if result.confidence is not None else result.reliability
+                ),
+                3,
+            ).tolist(),
         }
 
     def _start(self, reason: str) -> list[Message]:

@@ -132,3 +132,71 @@ def test_train_on_given_pairs(
     assert summary["validation_pairs"] == 1 and model.is_file()
     result = mocap("correction", "train", "--pairs", tmp_path / "none", "--model", model)
     assert result.returncode == 2 and "Pairs" in result.stderr
+
+
+def test_bad_pairs_print_file_and_reason_and_exit_non_zero(
+    mocap: Mocap,
+    sample_pairs: SamplePairs,
+    write_pairs: WritePairs,
+    trained: tuple[Path, Path],
+    tmp_path: Path,
+) -> None:
+    model, _ = trained
+    folder = write_pairs(tmp_path / "pairs", sample_pairs(("wave", "clap"), (Camera(),), seed=3))
+    truth = folder / "p1.truth.jsonl"
+    lines = truth.read_text().splitlines()
+    truth.write_text("\n".join(lines[:-4]) + "\n")
+    for command in (
+        ("correction", "train", "--pairs", folder, "--model", tmp_path / "m.npz"),
+        ("eval", "correction", "--pairs", folder, "--model", model),
+    ):
+        result = mocap(*command)
+        assert result.returncode == 2, result.stderr[-2000:]
+        assert "PairFrameCount" in result.stderr and "p1.truth.jsonl" in result.stderr
+        assert "frames, but p1.kinect.jsonl has" in result.stderr
+    head, rest = lines[2].split('"joints":[[', 1)
+    lines[2] = head + '"joints":[[NaN' + rest[rest.index(",") :]
+    truth.write_text("\n".join(lines) + "\n")
+    result = mocap("eval", "correction", "--pairs", folder, "--model", model)
+    assert result.returncode == 2 and "p1.truth.jsonl:3" in result.stderr, result.stderr
+    assert "PairValue" in result.stderr
+
+
+def test_train_mixes_pairs_with_simulated_families_and_eval_on_a_held_out_family(
+    mocap: Mocap,
+    sample_pairs: SamplePairs,
+    write_pairs: WritePairs,
+    trained: tuple[Path, Path],
+    tmp_path: Path,
+) -> None:
+    _, library = trained
+    clips = sorted(library.glob("*.bvh"))
+    pairs = write_pairs(tmp_path / "pairs", sample_pairs(("wave", "clap"), (Camera(),), seed=2))
+    model = tmp_path / "mixed.npz"
+    result = mocap(
+        "correction", "train", *clips[:4], "--validation", clips[4], "--pairs", pairs,
+        "--pairs-weight", "3", "--simulate", "all", "--simulate", "silhouette=0",
+        "--validate-family", "silhouette", "--model", model, "--n-inducing", "16",
+        "--n-hyper", "40",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr[-2000:]
+    summary = json.loads(result.stdout)
+    assert summary["source"] == "pairs+simulated" and summary["pairs_weight"] == 3
+    # 4 clips × 5 cameras simulated, plus the 2 given pairs (none held out of 2) × 3.
+    assert summary["pairs"] == 4 * 5 + 2 * 3
+    assert "silhouette" not in summary["trained_families"]
+    assert {"freeze", "leg-swap", "15fps"} <= set(summary["trained_families"])
+    out = tmp_path / "eval"
+    result = mocap(
+        "eval", "correction", clips[5], "--model", model, "--noise-family", "silhouette",
+        "--json", "--out", out,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr[-2000:]
+    family = json.loads(result.stdout)["families"]["silhouette"]
+    assert family["targets"]["target_ratio"] == 0.65 and family["error_cm"]["kinect"] > 0
+    assert (out / "family-silhouette" / "correction_ablation.png").is_file()
+    for bad in (("--simulate", "nope=1"), ("--validate-family", "nope")):
+        result = mocap("correction", "train", clips[0], "--model", model, *bad)
+        assert result.returncode == 2 and "NoiseFamily" in result.stderr, result.stderr
+    result = mocap("correction", "families")
+    assert result.returncode == 0 and len(json.loads(result.stdout)) >= 20

@@ -129,6 +129,11 @@ class CorrectedFrame:
     reliability: FloatArray
     status: str
     timestamp: float
+    confidence: FloatArray | None = None
+    """Per joint in [0, 1], shape (20,): how far the output can be trusted (see
+    :func:`joint_confidence`); 0 for every joint of a held or empty frame."""
+    legs_unswapped: bool = False
+    """The input's lower legs were found swapped (:func:`legs_swapped`) and swapped back."""
 
     def tracking(self) -> NDArray[np.int8]:
         """Kinect tracking states for the output: 2 observed, 1 reconstructed, 0 empty."""
@@ -151,6 +156,13 @@ class CorrectorSettings:
     reacquire_frames: int = 3
     reacquire_ramp: bool = True
     lengths_from_output: bool = False
+    unswap_legs: bool = False
+    """Undo Kinect v1's left/right leg swaps before correcting (off: it harms, see docs)."""
+    swap_margin_cm: float = 4.0
+    max_move_tracked_cm: float | None = None
+    """Do no harm (issue 14, off by default): a joint the sensor tracks with reliability ≥
+    ``well_tracked`` is moved at most this far from its observation (cm)."""
+    well_tracked: float = 0.9
 
 
 def reacquire_gain(since_seen: NDArray[np.integer], frames: int, ramp: bool) -> FloatArray:
@@ -228,6 +240,88 @@ def _rest_offsets() -> FloatArray:
 _REST_OFFSETS = _rest_offsets()
 
 
+_L = skeleton.INDEX
+LEG_PAIRS = np.array(
+    [(_L[f"{p}Left"], _L[f"{p}Right"]) for p in ("Knee", "Ankle", "Foot")], dtype=np.intp
+)
+"""The joints a Kinect leg swap exchanges: (left, right) knees, ankles and feet."""
+
+
+def legs_crossed(cm: FloatArray, present: NDArray[np.bool_], margin_cm: float) -> int:
+    """+1 if the knees and ankles are crossed over the hip line, −1 if clearly not, else 0.
+
+    Crossed: the left knee and ankle are both more than ``margin_cm`` on the right side of the
+    right ones, measured along the right-to-left hip direction; clearly not: both more than
+    ``margin_cm`` on their own side.
+
+    Parameters
+    ----------
+    cm : ndarray of shape (20, 3)
+        The frame, cm.
+    present : ndarray of shape (20,) of bool
+    margin_cm : float
+    """
+    left, right = LEG_PAIRS[:2, 0], LEG_PAIRS[:2, 1]
+    hl, hr = _L["HipLeft"], _L["HipRight"]
+    if not (present[left].all() and present[right].all() and present[hl] and present[hr]):
+        return 0
+    axis = cm[hl] - cm[hr]
+    axis = axis / max(float(np.linalg.norm(axis)), 1e-6)
+    side = (cm[left] - cm[right]) @ axis
+    if (side < -margin_cm).all():
+        return 1
+    if (side > margin_cm).all():
+        return -1
+    return 0
+
+
+def legs_jumped(
+    cm: FloatArray, present: NDArray[np.bool_], previous: FloatArray, margin_cm: float
+) -> bool:
+    """Whether the lower legs jumped to each other's places since ``previous`` (both cm).
+
+    The swapped assignment must be nearer than half the kept one, and by more than
+    ``margin_cm`` per joint (knees, ankles, feet all present).
+    """
+    left, right = LEG_PAIRS[:, 0], LEG_PAIRS[:, 1]
+    if not (present[left].all() and present[right].all()):
+        return False
+    keep = np.linalg.norm(cm[left] - previous[left], axis=-1).sum()
+    keep += np.linalg.norm(cm[right] - previous[right], axis=-1).sum()
+    swap = np.linalg.norm(cm[left] - previous[right], axis=-1).sum()
+    swap += np.linalg.norm(cm[right] - previous[left], axis=-1).sum()
+    return bool(swap < 0.5 * keep and keep - swap > margin_cm * len(LEG_PAIRS))
+
+
+def legs_swapped(cm: FloatArray, present: NDArray[np.bool_], margin_cm: float = 4.0) -> bool:
+    """The static cue alone: the legs are crossed over the hip line (see :func:`legs_crossed`)."""
+    return legs_crossed(cm, present, margin_cm) > 0
+
+
+CONFIDENCE_SD_CM = 3.0
+"""The prior's predictive sd (cm) at which a joint the sensor did not vouch for gets half of
+the prior's share of the confidence."""
+
+
+def joint_confidence(reliability: FloatArray, prior_sd_cm: FloatArray | None) -> FloatArray:
+    """Confidence of each corrected joint in [0, 1], shape (20,).
+
+    ``c = r + (1 − r) · 1 / (1 + sd / CONFIDENCE_SD_CM)``: a reliable observation (r near 1)
+    is trusted as it is; the rest of the trust comes from how sure the spatial prior is (its
+    predictive sd over the three axes, root mean square, cm). Without the spatial term it is
+    ``r``. ``reliability`` is in [0, 1] (0 for missing joints).
+
+    Parameters
+    ----------
+    reliability : ndarray of shape (20,)
+    prior_sd_cm : ndarray of shape (20,), optional
+    """
+    if prior_sd_cm is None:
+        return np.asarray(reliability, dtype=np.float64)
+    # Few numpy calls: this runs on every frame of a stream.
+    return np.asarray(reliability + (1.0 - reliability) / (1.0 + prior_sd_cm / CONFIDENCE_SD_CM))
+
+
 def fill_missing(
     positions_cm: FloatArray, missing: NDArray[np.bool_], previous_cm: FloatArray | None
 ) -> FloatArray:
@@ -302,6 +396,28 @@ class PostureCorrector:
         self._since_seen = np.full(skeleton.N_JOINTS, 1 << 30, dtype=np.int64)
         self._last_out_cm: FloatArray | None = None
         self._last_time: float | None = None
+        self._prior_sd: FloatArray | None = None
+        self._raw_prev: tuple[FloatArray, NDArray[np.bool_]] | None = None
+        self._swapped = False
+
+    def _legs_state(
+        self, cm: FloatArray, present: NDArray[np.bool_], states: NDArray[np.integer]
+    ) -> bool:
+        """Track whether the sensor's legs are swapped: a raw-to-raw jump toggles the state,
+        legs crossed over the hip line set it, clearly uncrossed ones under a tracked hip line
+        clear it."""
+        margin = self.settings.swap_margin_cm
+        raw_prev = self._raw_prev
+        if raw_prev is not None and legs_jumped(cm, present & raw_prev[1], raw_prev[0], margin):
+            self._swapped = not self._swapped
+        if present[LEG_PAIRS].all():
+            self._raw_prev = (cm.copy(), present.copy())
+        crossed = legs_crossed(cm, present, margin)
+        if crossed > 0:
+            self._swapped = True
+        elif crossed < 0 and (states[_L["HipLeft"]] == 2) & (states[_L["HipRight"]] == 2):
+            self._swapped = False
+        return self._swapped
 
     def _restart_motion(self) -> None:
         self._history = []
@@ -344,12 +460,17 @@ class PostureCorrector:
             every = np.ones(skeleton.N_JOINTS, dtype=bool)
             if self._last_out_cm is None:
                 passed = np.nan_to_num(pos, nan=0.0, posinf=0.0, neginf=0.0)
-                return CorrectedFrame(passed, every, zeros, "empty", timestamp)
+                return CorrectedFrame(passed, every, zeros, "empty", timestamp, zeros)
             held = self._last_out_cm / CM_PER_M
-            return CorrectedFrame(held, every, zeros, "held", timestamp)
+            return CorrectedFrame(held, every, zeros, "held", timestamp, zeros)
 
         present = ~missing
         cm = np.where(present[:, None], np.nan_to_num(pos) * CM_PER_M, 0.0)
+        unswapped = self.settings.unswap_legs and self._legs_state(cm, present, states)
+        if unswapped:
+            cm[LEG_PAIRS[:, [0, 1]]] = cm[LEG_PAIRS[:, [1, 0]]]
+            states = states.copy()
+            states[LEG_PAIRS[:, [0, 1]]] = states[LEG_PAIRS[:, [1, 0]]]
         filled = fill_missing(cm, missing, self._last_out_cm)
         reference = self._lengths.reference()
         r = self._reliability(filled, present, states, timestamp, reference)
@@ -378,12 +499,22 @@ class PostureCorrector:
                 target = self._out_lengths
             m_b = project_lengths(m_b, target.lengths(), 1.0 - r, self.settings.length_iterations)
         out_cm = from_body(m_b, yaw, root)[0]
+        if self.settings.max_move_tracked_cm is not None:
+            well = present & (states == 2) & (r >= self.settings.well_tracked)
+            move = out_cm - cm
+            size = np.sqrt(np.einsum("jk,jk->j", move, move))
+            cap = self.settings.max_move_tracked_cm
+            shrink = np.where(well & (size > cap), cap / np.maximum(size, 1e-9), 1.0)
+            out_cm = cm + move * shrink[:, None]
         self._history.append((out_cm, timestamp))
         del self._history[:-2]
         self._last_out_cm = out_cm
         self._last_time = timestamp
         reconstructed = missing | (r < self.settings.reliable)
-        return CorrectedFrame(out_cm / CM_PER_M, reconstructed, r, "corrected", timestamp)
+        confidence = joint_confidence(r * present, self._prior_sd)
+        return CorrectedFrame(
+            out_cm / CM_PER_M, reconstructed, r, "corrected", timestamp, confidence, unswapped
+        )
 
     def _residual(
         self,
@@ -400,6 +531,7 @@ class PostureCorrector:
         den = np.zeros((1, skeleton.N_JOINTS, 3))
         if w.spatial > 0:
             mu, var = self.prior.predict(features(x_n, states[None], sensor_direction(yaw, root)))
+            self._prior_sd = np.sqrt(var[0].mean(axis=1))  # rms over the axes, cm
             a = w.spatial / (2.0 * np.maximum(var, 1e-6))
             num += a * mu
             den += a
@@ -446,16 +578,22 @@ class PostureCorrector:
         out = np.zeros((n, skeleton.N_JOINTS, 3))
         rec = np.zeros((n, skeleton.N_JOINTS), dtype=bool)
         rel = np.zeros((n, skeleton.N_JOINTS))
+        conf = np.zeros((n, skeleton.N_JOINTS))
+        unswapped = np.zeros(n, dtype=bool)
         status: list[str] = []
         for t in range(n):
             frame = self.correct_frame(
                 positions[t], None if tracking is None else tracking[t], float(timestamps[t])
             )
             out[t], rec[t], rel[t] = frame.positions, frame.reconstructed, frame.reliability
+            if frame.confidence is not None:
+                conf[t] = frame.confidence
+            unswapped[t] = frame.legs_unswapped
             status.append(frame.status)
             if progress is not None and (t % 256 == 0 or t == n - 1):
                 progress(t + 1, n)
-        return CorrectedSequence(out, rec, rel, status, np.asarray(timestamps, dtype=np.float64))
+        stamps = np.asarray(timestamps, dtype=np.float64)
+        return CorrectedSequence(out, rec, rel, status, stamps, conf, unswapped)
 
 
 @dataclass
@@ -470,6 +608,10 @@ class CorrectedSequence:
     reliability : ndarray of shape (n_frames, 20)
     status : list of str
     timestamps : ndarray of shape (n_frames,)
+    confidence : ndarray of shape (n_frames, 20), optional
+        :func:`joint_confidence` of every joint (0 in held and empty frames).
+    legs_unswapped : ndarray of shape (n_frames,) of bool, optional
+        Frames whose input legs were found swapped and swapped back.
     """
 
     positions: FloatArray
@@ -477,6 +619,8 @@ class CorrectedSequence:
     reliability: FloatArray
     status: list[str]
     timestamps: FloatArray
+    confidence: FloatArray | None = None
+    legs_unswapped: NDArray[np.bool_] | None = None
 
     def tracking(self) -> NDArray[np.int8]:
         states = np.where(self.reconstructed, 1, 2).astype(np.int8)

@@ -49,8 +49,13 @@ def evaluate_pairs(
     *,
     out_dir: Path | None = None,
     progress: bool = False,
+    target_ratio: float = 0.55,
 ) -> dict[str, Any]:
-    """Errors of raw, corrected and the ablation on ``pairs`` (see the module docstring)."""
+    """Errors of raw, corrected and the ablation on ``pairs`` (see the module docstring).
+
+    ``target_ratio`` is the corrected / raw ratio checked as ``targets.corrected_le_target``
+    (0.55 for the current simulator, issue 7; 0.65 on a held-out noise family, issue 14).
+    """
     from mocap_common.progress import progress_bar
 
     truth = np.concatenate([p.truth for p in pairs])
@@ -100,6 +105,8 @@ def evaluate_pairs(
         "frames_per_s": round(fps, 1),
         "targets": {
             "corrected_le_55pct_of_kinect": bool(corrected_error <= 0.55 * raw_error),
+            "target_ratio": target_ratio,
+            "corrected_le_target": bool(corrected_error <= target_ratio * raw_error),
             "full_energy_beats_every_subset": bool(
                 all(v is not None and corrected_error < v for v in subsets.values())
             ),
@@ -125,10 +132,50 @@ def evaluate_pairs(
                 "kinect": _round(float(raw_dist[part].mean())),
                 "corrected": _round(float(cor_dist[part].mean())),
             }
+            if name.startswith("visible_"):
+                # Issue 14, do no harm: visible joints no worse than raw + 2 %.
+                result["targets"][f"{name}_le_raw_plus_2pct"] = bool(
+                    cor_dist[part].mean() <= 1.02 * raw_dist[part].mean()
+                )
+    swaps = [p.swapped if p.swapped is not None else np.zeros(p.n_frames, bool) for p in pairs]
+    swapped = np.concatenate(swaps)
+    if swapped.any():
+        result["leg_swaps"] = leg_swaps_undone(raw, full, truth, swapped)
     if out_dir is not None:
         result["figure"] = str(_figure(pairs, full, out_dir))
         result["ablation_figure"] = str(_ablation_figure(errors, out_dir))
     return result
+
+
+def leg_swaps_undone(
+    raw: np.ndarray, corrected: np.ndarray, truth: np.ndarray, swapped: np.ndarray
+) -> dict[str, Any]:
+    """Share of leg-swapped frames whose corrected legs are on the right sides again.
+
+    A frame counts as undone when the corrected left knee, ankle and foot are together nearer
+    to the true left ones than to the true right ones (and the reverse). Shapes: positions
+    (n_frames, 20, 3), ``swapped`` (n_frames,).
+    """
+    from worker.correction.noise.families import SWAP_PAIRS
+
+    left = [a for a, _ in SWAP_PAIRS]
+    right = [b for _, b in SWAP_PAIRS]
+    truth = truth[swapped]
+
+    def sides_right(points: np.ndarray) -> np.ndarray:
+        kept = np.linalg.norm(points[:, left] - truth[:, left], axis=-1).sum(axis=1)
+        kept += np.linalg.norm(points[:, right] - truth[:, right], axis=-1).sum(axis=1)
+        crossed = np.linalg.norm(points[:, left] - truth[:, right], axis=-1).sum(axis=1)
+        crossed += np.linalg.norm(points[:, right] - truth[:, left], axis=-1).sum(axis=1)
+        return np.asarray(kept < crossed)
+
+    raw_ok, cor_ok = sides_right(raw[swapped]), sides_right(corrected[swapped])
+    return {
+        "frames": int(swapped.sum()),
+        "raw_sides_right": _round(float(raw_ok.mean()), 4),
+        "undone_share": _round(float(cor_ok.mean()), 4),
+        "target_undone_ge_90pct": bool(cor_ok.mean() >= 0.9),
+    }
 
 
 def _ablation_figure(errors: dict[str, float | None], out_dir: Path, clip_cm: float = 12.0) -> Path:
@@ -207,14 +254,26 @@ def evaluate_real(
     *,
     reliable: float = 0.5,
     progress: bool = False,
+    out_dir: Path | None = None,
 ) -> dict[str, Any]:
-    """Bone-length std, jitter and distance to reliable input joints, before and after."""
+    """Bone-length std, jitter, distance to reliable input joints and the plausibility checks
+    of :mod:`~worker.correction.plausibility`, before and after (``correction_real.png`` in
+    ``out_dir``: each measure corrected relative to raw)."""
     from mocap_common.progress import progress_bar
+    from worker.correction.plausibility import (
+        crossed_legs,
+        floor_height,
+        floor_penetration,
+        joint_angle_violations,
+    )
 
     corrector = model.corrector()
     std_before, std_after, jit_before, jit_after, dist = [], [], [], [], []
     frames = 0
     elapsed = 0.0
+    checks = {k: np.zeros(2) for k in ("angle", "floor", "crossed")}
+    counts = {k: 0 for k in ("angle", "floor", "crossed")}
+    unswapped = 0
     for rec in progress_bar(recordings, "correcting real recordings", enabled=progress):
         stamps = np.arange(rec.positions.shape[0]) / rec.fps
         start = time.perf_counter()
@@ -234,6 +293,25 @@ def evaluate_real(
         jit_after.append(second_difference_norms(cor_cm, present))
         good = present & (np.asarray(rec.tracking) == 2) & (out.reliability >= reliable)
         dist.append(np.linalg.norm(cor_cm - raw_cm, axis=-1)[good])
+        # Plausibility without ground truth: scored where the raw frame is corrected.
+        both = present & live[:, None]
+        angle = [joint_angle_violations(x, both)[live] for x in (raw_cm, cor_cm)]
+        checks["angle"] += [a.sum() for a in angle]
+        counts["angle"] += int(live.sum()) * angle[0].shape[1]
+        floor = floor_height(raw_cm, present)
+        if floor is not None:
+            checks["floor"] += [
+                floor_penetration(x, both, floor)[live].sum() for x in (raw_cm, cor_cm)
+            ]
+            counts["floor"] += int(live.sum())
+        full = np.broadcast_to(live[:, None], present.shape)
+        checks["crossed"] += [
+            crossed_legs(raw_cm, both)[live].sum(),
+            crossed_legs(cor_cm, full)[live].sum(),
+        ]
+        counts["crossed"] += int(live.sum())
+        if out.legs_unswapped is not None:
+            unswapped += int(out.legs_unswapped.sum())
     jb, ja, d = np.concatenate(jit_before), np.concatenate(jit_after), np.concatenate(dist)
     sb, sa = float(np.median(std_before)), float(np.median(std_after))
     result: dict[str, Any] = {
@@ -254,13 +332,64 @@ def evaluate_real(
             "joint_frames": int(d.size),
         },
         "frames_per_s": round(frames / max(elapsed, 1e-9), 1),
+        "joint_angle_violation_share": _shares(checks["angle"], counts["angle"]),
+        "floor_penetration_frame_share": _shares(checks["floor"], counts["floor"]),
+        "crossed_legs_frame_share": _shares(checks["crossed"], counts["crossed"]),
+        "legs_unswapped_frames": unswapped,
         "targets": {
             "bone_length_std_at_least_halved": bool(sa <= 0.5 * sb),
+            "jitter_down_10pct": bool(np.median(ja) <= 0.9 * np.median(jb)),
+            "no_more_joint_angle_violations": bool(checks["angle"][1] <= checks["angle"][0]),
+            "no_more_floor_penetration": bool(checks["floor"][1] <= checks["floor"][0]),
             "jitter_reduced": bool(np.median(ja) < np.median(jb) and np.mean(ja) < np.mean(jb)),
             "within_10cm_of_reliable_input_p95": bool(np.percentile(d, 95) <= 10.0),
         },
     }
+    if out_dir is not None:
+        result["figure"] = str(_real_figure(result, out_dir))
     return result
+
+
+def _real_figure(result: dict[str, Any], out_dir: Path) -> Path:
+    """Bar chart: each no-ground-truth measure of the real recordings, corrected / raw."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pairs = {
+        "bone-length std": result["bone_length_std_cm"],
+        "jitter median": {k: v["median"] for k, v in result["jitter_cm"].items()},
+        "jitter mean": {k: v["mean"] for k, v in result["jitter_cm"].items()},
+        "angle-limit violations": result["joint_angle_violation_share"],
+        "floor penetration": result["floor_penetration_frame_share"],
+        "crossed legs": result["crossed_legs_frame_share"],
+    }
+    names, ratios = [], []
+    for name, v in pairs.items():
+        if v.get("kinect") and v.get("corrected") is not None:
+            names.append(name)
+            ratios.append(float(v["corrected"]) / float(v["kinect"]))
+    fig, ax = plt.subplots(figsize=(7, 3.2))
+    ax.barh(names, ratios, color=["tab:blue" if r <= 1 else "tab:red" for r in ratios])
+    ax.axvline(1.0, color="k", lw=0.8)
+    for i, r in enumerate(ratios):
+        ax.text(r + 0.02, i, f"{r:.2f}", va="center", fontsize=8)
+    ax.set_xlabel("corrected / raw Kinect (lower is better)")
+    ax.set_title(f"{result['recordings']} real recordings, no ground truth", fontsize=8)
+    fig.tight_layout()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / "correction_real.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def _shares(values: np.ndarray, count: int) -> dict[str, float | None]:
+    return {
+        "kinect": _round(float(values[0]) / max(count, 1), 5),
+        "corrected": _round(float(values[1]) / max(count, 1), 5),
+    }
 
 
 def simulator_statistics(

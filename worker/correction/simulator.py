@@ -114,6 +114,13 @@ def definition_offsets(scale: float = 1.0) -> FloatArray:
 
 
 _ARM = {_I[n] for n in skeleton.JOINTS if n.startswith(("Elbow", "Wrist", "Hand"))}
+_SNAP_TO = np.array([max(p, 0) for p in skeleton.PARENTS], dtype=np.intp)
+LIMBS: tuple[tuple[int, ...], ...] = tuple(
+    tuple(_I[f"{part}{side}"] for part in parts)
+    for side in ("Left", "Right")
+    for parts in (("Elbow", "Wrist", "Hand"), ("Knee", "Ankle", "Foot"))
+)
+"""The joints a whole-limb dropout loses together: forearm chains and lower legs."""
 
 # Share of frames in which MSR Action3D reports each joint "inferred" (confidence 0), measured by
 # ``mocap eval correction`` on all 567 recordings; used as the spurious-inferred rate.
@@ -171,6 +178,18 @@ class SimulatorConfig:
     zero_episode_frames: float = 15.0
     definition_offsets: float = 0.0
     seed_offset: int = field(default=0)
+    occlusion_model: str = "capsules"
+    """``"capsules"`` (rays against body capsules) or ``"silhouette"`` (a rendered depth image,
+    :mod:`worker.correction.noise.silhouette`)."""
+    inferred_mode: str = "drift"
+    """What a hidden joint does: ``"drift"`` onto the occluder and the torso, ``"freeze"`` at
+    its last seen place, ``"snap"`` onto its parent joint."""
+    dropout_mode: str = "single"
+    """``"single"`` joints in short episodes, ``"bursty"`` (a bad-tracking state with many
+    dropouts), ``"limb"`` (a whole arm or leg at once)."""
+    jitter_model: str = "ar1"
+    """``"ar1"`` (the base model), ``"msr"`` or ``"utkinect"`` (measured spectra,
+    :mod:`worker.correction.noise.jitter`)."""
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -192,6 +211,8 @@ class SimulatedRecording:
     timestamps : ndarray of shape (n_frames,)
     fps : float
     name : str
+    swapped : ndarray of shape (n_frames,) of bool, optional
+    noise : dict, optional
     """
 
     kinect: FloatArray
@@ -201,6 +222,11 @@ class SimulatedRecording:
     timestamps: FloatArray
     fps: float
     name: str = ""
+    swapped: NDArray[np.bool_] | None = None
+    """Frames in which the sensor swapped the left and right legs, shape (n_frames,)."""
+    noise: dict[str, str] | None = None
+    """The noise family of each axis this pair was simulated with
+    (:mod:`worker.correction.noise.families`)."""
 
     @property
     def n_frames(self) -> int:
@@ -381,8 +407,20 @@ def simulate(
     common = cfg.jitter_common_cm * _ar1(rng, (n, 1, 3), cfg.jitter_rho)
     own = cfg.jitter_joint_cm * _ar1(rng, (n, n_j, 3), cfg.jitter_rho)
     noise = (common + own) * axis_gain * sigma[..., None]
+    if cfg.jitter_model != "ar1":
+        from worker.correction.noise.jitter import MSR_JITTER, UTKINECT_JITTER, spectral_jitter
 
-    occluded, surface = occlusion(truth, cfg.occlusion_margin_m)
+        spectrum = {"msr": MSR_JITTER, "utkinect": UTKINECT_JITTER}[cfg.jitter_model]
+        # The measured std is at the real recordings' depths (~2.5–3 m); keep the depth growth.
+        depth_gain = (1.0 + (depth / cfg.jitter_depth_m) ** 2) / (1.0 + (2.7 / 3.0) ** 2)
+        noise = spectral_jitter(rng, n, n_j, spectrum) * depth_gain[..., None] / CM_PER_M
+
+    if cfg.occlusion_model == "silhouette":
+        from worker.correction.noise.silhouette import silhouette_occlusion
+
+        occluded, surface = silhouette_occlusion(truth)
+    else:
+        occluded, surface = occlusion(truth, cfg.occlusion_margin_m)
     spurious = _markov(
         rng, (n, n_j), np.asarray(cfg.spurious_inferred), cfg.spurious_episode_frames
     )
@@ -397,19 +435,35 @@ def simulate(
     reported = observed.copy()
     estimate = observed[0].copy()
     offset = offsets[0].copy()
+    held = np.zeros((n_j, 3))
     for t in range(n):
         hidden = occluded[t]
         onset = hidden & ~(occluded[t - 1] if t else np.zeros(n_j, dtype=bool))
         offset = np.where(onset[:, None], offsets[t], offset)
-        goal = target[t] + offset
-        estimate = np.where(
-            hidden[:, None], estimate + cfg.drift_rate * (goal - estimate), observed[t]
-        )
+        if cfg.inferred_mode == "freeze":
+            # Held where it was last seen relative to the root (carried with the body).
+            held = np.where(onset[:, None], estimate - observed[t, skeleton.ROOT], held)
+            moved = observed[t, skeleton.ROOT] + held
+        elif cfg.inferred_mode == "snap":
+            # Onto the parent joint as the sensor reports it, a few cm off.
+            moved = observed[t, _SNAP_TO] + 0.25 * offset
+        else:
+            moved = estimate + cfg.drift_rate * (target[t] + offset - estimate)
+        estimate = np.where(hidden[:, None], moved, observed[t])
         reported[t] = estimate
 
     tracking = np.full((n, n_j), 2, dtype=np.int8)
     tracking[spurious | occluded] = 1
     dropped = _markov(rng, (n, n_j), np.full(n_j, cfg.dropout_rate), cfg.dropout_episode_frames)
+    if cfg.dropout_mode == "bursty":
+        # A bad-tracking state (10 % of the time, 1 s episodes) losing 15 % of the joints.
+        bad = _markov(rng, (n, 1), np.array([0.1]), fps)
+        burst = _markov(rng, (n, n_j), np.full(n_j, 0.15), 3.0)
+        dropped |= bad & burst
+    elif cfg.dropout_mode == "limb":
+        limbs = _markov(rng, (n, len(LIMBS)), np.full(len(LIMBS), 0.01), 8.0)
+        for k, limb in enumerate(LIMBS):
+            dropped[:, list(limb)] |= limbs[:, k : k + 1]
     lost = _markov(rng, (n, 1), np.array([cfg.zero_frame_rate]), cfg.zero_episode_frames)[:, 0]
     dropped |= lost[:, None]
     tracking[dropped] = 0

@@ -24,9 +24,14 @@ from numpy.typing import NDArray
 
 from mocap_common.progress import progress_bar
 from motion.clip import FloatArray
-from motion.errors import MotionError
+from motion.errors import MotionError, MotionFormatError
 from worker.correction.corrector import CorrectorSettings, EnergyWeights, fill_missing
-from worker.correction.errors import PairsError
+from worker.correction.errors import (
+    PairFrameCountError,
+    PairJointCountError,
+    PairsError,
+    PairValueError,
+)
 from worker.correction.frames import (
     CM_PER_M,
     features,
@@ -80,14 +85,90 @@ def simulate_pairs(
 
 
 def _read_jsonl(path: Path) -> tuple[FloatArray, NDArray[np.int8], FloatArray, float]:
+    """One pair file; a reader error about joints or values becomes the pair error's type."""
     from motion.formats.kinect_jsonl import read_kinect_jsonl
 
-    motion = read_kinect_jsonl(path)
+    try:
+        motion = read_kinect_jsonl(path)
+    except PairsError:
+        raise
+    except MotionFormatError as exc:
+        # The reader names file and line; keep them, and type the two faults pairs care about.
+        kind: type[PairsError] | None = None
+        if "NaN" in exc.reason or "infinite" in exc.reason or "Infinity" in exc.reason:
+            kind = PairValueError
+        elif " joints" in exc.reason:
+            kind = PairJointCountError
+        if kind is None:
+            raise
+        raise kind(exc.reason, file=exc.file or path, line=exc.line) from exc
     if motion.skeleton != "kinect_v1":
-        raise PairsError("pairs must use the 20-joint kinect_v1 skeleton", file=path, line=1)
+        raise PairJointCountError(
+            f"{motion.positions.shape[1]} joints ({motion.skeleton}); pairs must use the "
+            "20-joint kinect_v1 skeleton",
+            file=path,
+            line=1,
+        )
     stamps = np.asarray(motion.meta["timestamps"], dtype=np.float64)
     assert motion.tracking is not None
     return motion.positions, motion.tracking, stamps, motion.fps
+
+
+def check_pair(
+    pair: SimulatedRecording,
+    *,
+    kinect_file: str | Path | None = None,
+    truth_file: str | Path | None = None,
+) -> None:
+    """Refuse a pair that cannot be trained on or scored, naming the file at fault.
+
+    Parameters
+    ----------
+    pair : SimulatedRecording
+        ``kinect`` and ``truth`` of shape (n_frames, 20, 3), ``tracking`` (n_frames, 20).
+    kinect_file, truth_file : str or Path, optional
+        Names used in the message (default: the pair's name).
+
+    Raises
+    ------
+    PairJointCountError
+        Either array not on 20 joints of 3 coordinates, or ``tracking`` of another shape.
+    PairFrameCountError
+        The two recordings (or the tracking states) have different frame counts.
+    PairValueError
+        An infinite coordinate in the Kinect recording; a NaN, infinite or all-zero joint in
+        the ground truth. (A NaN Kinect joint is a missing joint, which the corrector handles;
+        files cannot hold NaN.)
+    """
+    k_name = kinect_file if kinect_file is not None else f"{pair.name or '<pair>'} (kinect)"
+    t_name = truth_file if truth_file is not None else f"{pair.name or '<pair>'} (truth)"
+    kinect, truth = np.asarray(pair.kinect), np.asarray(pair.truth)
+    for array, name in ((kinect, k_name), (truth, t_name)):
+        if array.ndim != 3 or array.shape[1:] != (20, 3):
+            raise PairJointCountError(
+                f"positions of shape {array.shape}, expected (n_frames, 20, 3)", file=name
+            )
+    if truth.shape[0] != kinect.shape[0]:
+        raise PairFrameCountError(
+            f"{truth.shape[0]} frames, but {Path(str(k_name)).name} has {kinect.shape[0]}",
+            file=t_name,
+        )
+    if np.asarray(pair.tracking).shape != kinect.shape[:2]:
+        raise PairFrameCountError(
+            f"tracking of shape {np.asarray(pair.tracking).shape}, expected {kinect.shape[:2]}",
+            file=k_name,
+        )
+    if np.isinf(kinect).any():
+        frame = int(np.flatnonzero(np.isinf(kinect).any(axis=(1, 2)))[0])
+        raise PairValueError(f"infinite coordinate in frame {frame + 1}", file=k_name)
+    bad = ~np.isfinite(truth).all(axis=-1) | np.all(truth == 0.0, axis=-1)
+    if bad.any():
+        t, j = (int(v) for v in np.argwhere(bad)[0])
+        raise PairValueError(
+            f"ground truth has {int(bad.sum())} NaN, infinite or all-zero joint-frame(s), "
+            f"first joint {j} in frame {t + 1}",
+            file=t_name,
+        )
 
 
 def load_pairs(folder: Path) -> list[SimulatedRecording]:
@@ -96,9 +177,15 @@ def load_pairs(folder: Path) -> list[SimulatedRecording]:
     Raises
     ------
     PairsError
-        No pairs, a Kinect file without its truth (or the reverse), different frame counts.
+        No pairs, a Kinect file without its truth (or the reverse).
+    PairFrameCountError
+        The two files of a pair have different frame counts.
+    PairJointCountError
+        A file not on the 20 Kinect v1 joints (a frame with another count, a Kinect v2 file).
+    PairValueError
+        NaN or infinite coordinates; ground truth with a joint not tracked or at (0, 0, 0).
     MotionFormatError
-        A malformed file (with file and line).
+        Any other malformed file (with file and line).
     """
     folder = Path(folder)
     if not folder.is_dir():
@@ -114,23 +201,25 @@ def load_pairs(folder: Path) -> list[SimulatedRecording]:
     out: list[SimulatedRecording] = []
     for name in sorted(kinect):
         pos, states, stamps, fps = _read_jsonl(kinect[name])
-        gt, _, _, _ = _read_jsonl(truth[name])
-        if gt.shape != pos.shape:
-            raise PairsError(
-                f"{gt.shape[0]} frames, but {kinect[name].name} has {pos.shape[0]}",
+        gt, gt_states, _, _ = _read_jsonl(truth[name])
+        pair = SimulatedRecording(
+            kinect=pos,
+            tracking=states,
+            truth=gt,
+            occluded=np.zeros(states.shape, dtype=bool),
+            timestamps=stamps,
+            fps=fps,
+            name=name,
+        )
+        check_pair(pair, kinect_file=kinect[name], truth_file=truth[name])
+        if (gt_states != 2).any():
+            t, j = (int(v) for v in np.argwhere(gt_states != 2)[0])
+            raise PairValueError(
+                f"ground truth joint {j} is not tracked (state {int(gt_states[t, j])}) "
+                f"in frame {t + 1}",
                 file=truth[name],
             )
-        out.append(
-            SimulatedRecording(
-                kinect=pos,
-                tracking=states,
-                truth=gt,
-                occluded=np.zeros(states.shape, dtype=bool),
-                timestamps=stamps,
-                fps=fps,
-                name=name,
-            )
-        )
+        out.append(pair)
     return out
 
 

@@ -176,3 +176,41 @@ def test_bone_lengths_can_come_from_the_corrected_output(
     ]
     assert np.isfinite(runs[1].positions).all()
     assert not np.allclose(runs[0].positions, runs[1].positions)
+
+
+def test_every_corrected_joint_has_a_confidence(
+    small_model: CorrectionModel, train_pairs: list[SimulatedRecording]
+) -> None:
+    from worker.correction.corrector import joint_confidence
+
+    pair = train_pairs[2]
+    out = small_model.corrector().correct_sequence(pair.kinect, pair.tracking, pair.timestamps)
+    assert out.confidence is not None and out.confidence.shape == pair.tracking.shape
+    assert (out.confidence >= 0).all() and (out.confidence <= 1).all()
+    live = np.array([s == "corrected" for s in out.status])
+    missing = (pair.tracking == 0) & live[:, None]
+    tracked = (pair.tracking == 2) & live[:, None] & (out.reliability > 0.9)
+    assert out.confidence[tracked].min() >= 0.9
+    if missing.any():
+        assert out.confidence[missing].mean() < out.confidence[tracked].mean()
+    assert (out.confidence[~live] == 0).all()
+    np.testing.assert_allclose(joint_confidence(np.ones(20), np.full(20, 50.0)), 1.0)
+    np.testing.assert_allclose(joint_confidence(np.zeros(20), np.full(20, 3.0)), 0.5)
+
+
+def test_do_no_harm_cap_bounds_how_far_well_tracked_joints_move(
+    small_model: CorrectionModel, train_pairs: list[SimulatedRecording]
+) -> None:
+    from worker.correction.corrector import CorrectorSettings
+
+    pair = train_pairs[3]
+    settings = CorrectorSettings(max_move_tracked_cm=1.0, well_tracked=0.5)
+    out = small_model.corrector(settings=settings).correct_sequence(
+        pair.kinect, pair.tracking, pair.timestamps
+    )
+    live = np.array([s == "corrected" for s in out.status])[:, None]
+    well = live & (pair.tracking == 2) & (out.reliability >= 0.5)
+    moved = np.linalg.norm(out.positions - pair.kinect, axis=-1) * 100.0
+    assert well.any() and moved[well].max() <= 1.0 + 1e-6
+    free = small_model.corrector().correct_sequence(pair.kinect, pair.tracking, pair.timestamps)
+    assert (np.linalg.norm(free.positions - pair.kinect, axis=-1) * 100.0)[well].max() > 1.0
