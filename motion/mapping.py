@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 import re
 from dataclasses import dataclass, field
-from functools import cache
+from functools import cache, cached_property
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -56,6 +56,15 @@ class MappingTable:
         if unknown:
             raise SkeletonMappingError(f"mapping table {origin} names unknown joints {unknown}")
         return cls(name=name, description=str(data.get("description", "")), joints=joints)
+
+    @cached_property
+    def canonical(self) -> tuple[tuple[str, tuple[tuple[str, ...], ...]], ...]:
+        """``joints`` with every source name canonical (computed once: each file compares its
+        names against every shipped table)."""
+        return tuple(
+            (target, tuple(tuple(canonical_name(a) for a in alt) for alt in alternatives))
+            for target, alternatives in self.joints.items()
+        )
 
 
 @dataclass
@@ -158,9 +167,8 @@ def _resolve(table: MappingTable, index: dict[str, int]) -> tuple[dict[str, tupl
     """Source indices per common joint, and how many joints used their first alternative."""
     chosen: dict[str, tuple[int, ...]] = {}
     first_choice = 0
-    for target, alternatives in table.joints.items():
-        for rank, alt in enumerate(alternatives):
-            keys = [canonical_name(a) for a in alt]
+    for target, alternatives in table.canonical:
+        for rank, keys in enumerate(alternatives):
             if all(k in index for k in keys):
                 chosen[target] = tuple(index[k] for k in keys)
                 first_choice += rank == 0
