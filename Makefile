@@ -6,6 +6,7 @@ PORT ?= 8000
 VENV := .venv
 BIN := $(VENV)/bin
 SAMPLE := var/sample
+ONE_PERFORMER := var/sample-one-performer
 INDEX := var/index
 
 .PHONY: setup demo demo-library test test-data lint clean
@@ -37,11 +38,16 @@ demo-library: setup
 	$(BIN)/mocap plot $(SAMPLE)/walk_00.bvh --out $(SAMPLE)/walk_00.png
 	$(BIN)/mocap index build $(SAMPLE) --index $(INDEX) --labels $(SAMPLE)/labels.csv
 	$(BIN)/mocap search $(SAMPLE)/wave_03.bvh --index $(INDEX) -k 10
+	@# Six walks of one performer (synthesis trains on one skeleton; the library's performers
+	@# differ), tagged one-performer: the viewer's Synthesis page can take them from the library.
+	$(BIN)/mocap synth sample-data $(ONE_PERFORMER) --label walk --clips 6 --seed 7
+	$(BIN)/mocap index add $(ONE_PERFORMER) --index $(INDEX) --tag one-performer
 
 # Both cores: pytest-xdist runs test files side by side (a file's tests stay on one worker, so
-# module fixtures such as a built index are made once); TEST_WORKERS=0 runs them in-process.
+# module fixtures such as a built index are made once), longest files first (tests/conftest.py);
+# TEST_WORKERS=0 runs them in-process.
 TEST_WORKERS ?= 2
-PYTEST := $(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile
+PYTEST := $(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder --durations=15
 
 test: setup lint
 	$(PYTEST) -m "not data"

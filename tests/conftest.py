@@ -18,8 +18,26 @@ def shared_data() -> Path:
     return SHARED_DATA
 
 
+# The longest test files, longest first, by `pytest --durations` on the 2-core machine
+# (2026-12-22): they start before everything else so that none of them runs alone at the end.
+LONGEST_FILES = (
+    "tests/service/test_openapi_schemathesis.py",  # 546 s
+    "tests/worker/correction/test_real_data.py",  # data tier: the training fixture
+    "tests/worker/synthesis/test_synthesis_real_data.py",  # 367 s
+    "tests/indexer/test_retrieval_real_data.py",  # 340 s
+)
+
+
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """Files with a ``slow`` test first, the rest in their order: ``make test`` hands files to
-    its two workers in this order, and a long file started last would finish alone."""
+    """The longest files first, then files with a ``slow`` test, then the rest in their order:
+    ``make test`` hands files to its two workers in this order (``--no-loadscope-reorder``)."""
+    root = Path(__file__).resolve().parent.parent
     slow_files = {item.path for item in items if item.get_closest_marker("slow") is not None}
-    items.sort(key=lambda item: item.path not in slow_files)  # stable: order kept within each
+
+    def rank(item: pytest.Item) -> tuple[int, int]:
+        relative = item.path.relative_to(root).as_posix()
+        if relative in LONGEST_FILES:
+            return 0, LONGEST_FILES.index(relative)
+        return (1, 0) if item.path in slow_files else (2, 0)
+
+    items.sort(key=rank)  # stable: the order within each rank is kept

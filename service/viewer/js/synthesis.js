@@ -8,11 +8,16 @@ const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
 
 async function listClips() {
   const form = new FormData(document.getElementById("synthesis-form"));
-  const label = String(form.get("label") || "").trim();
-  const page = await getJSON(`/v1/clips?limit=200${label ? `&label=${encodeURIComponent(label)}` : ""}`);
+  const params = new URLSearchParams({ limit: "200" });
+  for (const name of ["label", "tag"]) {
+    const value = String(form.get(name) || "").trim();
+    if (value) params.set(name, value);
+  }
+  const page = await getJSON(`/v1/clips?${params}`);
+  const tags = (clip) => (clip.tags && clip.tags.length ? ` [${clip.tags.join(", ")}]` : "");
   document.getElementById("synthesis-clips").replaceChildren(...page.items.map((clip) =>
     el("label", { class: "pick" }, el("input", { type: "checkbox", value: clip.id }),
-      ` ${clip.label ?? ""} ${clip.id}`, el("br"))));
+      ` ${clip.label ?? ""} #${clip.id}${tags(clip)}`, el("br"))));
 }
 
 async function waitFor(jobId) {
