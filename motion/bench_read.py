@@ -72,7 +72,7 @@ def bench_read(
     """
     named = [(p.name, p.read_bytes()) for p in files] if files else _sample_files(n_sample)
     chains: dict[str, Callable[[bytes], tuple[NormalisedMotion, list[float]]]] = {
-        "fast": lambda d: _chain(d, vectorised=True, euler="numpy"),
+        "fast": lambda d: _chain(d, vectorised=True, euler="numba"),
         "baseline": lambda d: _chain(d, vectorised=False, euler="scipy"),
     }
     times: dict[str, list[list[float]]] = {k: [] for k in chains}

@@ -3,7 +3,7 @@
 BVH convention: a joint's rotation channels, read left to right, are *intrinsic* rotations, so
 ``Zrotation Xrotation Yrotation`` is ``R = Rz · Rx · Ry`` acting on column vectors; scipy's
 upper-case sequences (``"ZXY"``) are exactly that. Forward kinematics builds those products from
-elementary matrices in numpy (:func:`euler_matrices`, several times faster than scipy's
+elementary matrices in a numba kernel (:func:`euler_matrices`, several times faster than scipy's
 ``from_euler`` on a clip's worth of angles); every other conversion goes through scipy, which is
 also the reference the tests hold :func:`euler_matrices` to.
 """
@@ -22,16 +22,16 @@ from motion.clip import POSITION_CHANNELS, BvhClip, FloatArray, PointMotion
 END_SITE_SUFFIX = "/End"
 
 
-Euler = Literal["numpy", "scipy"]
+Euler = Literal["numba", "scipy"]
 
 
-def local_rotations(clip: BvhClip, *, euler: Euler = "numpy") -> FloatArray:
+def local_rotations(clip: BvhClip, *, euler: Euler = "numba") -> FloatArray:
     """Each joint's rotation relative to its parent.
 
     Parameters
     ----------
     clip : BvhClip
-    euler : {"numpy", "scipy"}
+    euler : {"numba", "scipy"}
         Who turns the angles into matrices: :func:`euler_matrices`, or scipy's ``from_euler``
         (the same matrices to rounding, slower; ``mocap bench read``'s baseline).
 
@@ -53,7 +53,7 @@ def local_rotations(clip: BvhClip, *, euler: Euler = "numpy") -> FloatArray:
         columns.append([cols.start + joint.channels.index(f"{axis}rotation") for axis in order])
     for order, (joints, columns) in by_order.items():
         angles = clip.values[:, np.array(columns)].transpose(1, 0, 2).reshape(-1, len(order))
-        if euler == "numpy":
+        if euler == "numba":
             mats = euler_matrices(angles, order)
         else:
             mats = Rotation.from_euler(order, angles, degrees=True).as_matrix()
@@ -127,7 +127,7 @@ def local_translations(clip: BvhClip) -> FloatArray:
     return out
 
 
-def global_transforms(clip: BvhClip, *, euler: Euler = "numpy") -> tuple[FloatArray, FloatArray]:
+def global_transforms(clip: BvhClip, *, euler: Euler = "numba") -> tuple[FloatArray, FloatArray]:
     """World rotation and position of every joint in every frame (``euler``: see
     :func:`local_rotations`).
 
@@ -173,7 +173,7 @@ def _chain_transforms(
 
 
 def forward_kinematics(
-    clip: BvhClip, *, end_sites: bool = True, euler: Euler = "numpy"
+    clip: BvhClip, *, end_sites: bool = True, euler: Euler = "numba"
 ) -> PointMotion:
     """World positions of all joints (and End Sites, named ``<joint>/End``) for all frames.
 
@@ -182,7 +182,7 @@ def forward_kinematics(
     clip : BvhClip
     end_sites : bool
         Also return End Site positions.
-    euler : {"numpy", "scipy"}
+    euler : {"numba", "scipy"}
         See :func:`local_rotations`.
 
     Returns
