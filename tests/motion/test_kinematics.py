@@ -135,7 +135,7 @@ def test_euler_matrices_of_no_axes_are_identities() -> None:
 
 
 @pytest.mark.parametrize("order", ORDERS)
-def test_fk_through_numpy_and_through_scipy_agree(order: str) -> None:
+def test_fk_through_numba_and_through_scipy_agree(order: str) -> None:
     root = ("Xposition", "Yposition", "Zposition", *rotations_in(order))
     clip = chain_clip([root, *[rotations_in(order)] * 4], seed=7)
     fast, reference = forward_kinematics(clip), forward_kinematics(clip, euler="scipy")
