@@ -75,6 +75,9 @@ def sample_command(
     compact: Annotated[
         bool, typer.Option(help="Pelvis as root, no position channels below it (for pybvh)")
     ] = False,
+    loop: Annotated[
+        bool, typer.Option(help="Each variant's end joins its start (cyclic motions)")
+    ] = False,
 ) -> None:
     """Write variants as BVH on the training skeleton (reproducible for a seed)."""
     from worker.synthesis.api import acceptance_summary, sample_variants
@@ -90,6 +93,7 @@ def sample_command(
             out_dir=out,
             progress=update,
             compact=compact,
+            loop=loop,
         )
     counts = acceptance_summary(written)
     err_console.print(
@@ -127,6 +131,22 @@ def eval_synthesis(
             "parameters only)",
         ),
     ] = None,
+    long_factor: Annotated[
+        float | None,
+        typer.Option(
+            "--long-factor",
+            min=1.0,
+            max=100.0,
+            help="Also measure long variants, K × the takes' mean length (JSON key 'long')",
+        ),
+    ] = None,
+    long_variants: Annotated[
+        int, typer.Option(min=1, max=100, help="Long variants (with --long-factor)")
+    ] = 5,
+    loop: Annotated[
+        bool,
+        typer.Option("--loop", help="Also measure looping variants' seams (JSON key 'loop')"),
+    ] = False,
     as_json: FullJsonOption = False,
 ) -> None:
     """Variation (eq. 4.5), class kept, jerk, foot sliding, novelty and realism, as JSON."""
@@ -150,6 +170,9 @@ def eval_synthesis(
             foot_cleanup=foot_cleanup,
             model=fitted,
             progress=update,
+            long_factor=long_factor,
+            long_variants=long_variants,
+            loop=loop,
         )
     if params or not foot_cleanup:
         result["ablation"] = {"params": params, "foot_cleanup": foot_cleanup}
@@ -184,8 +207,28 @@ def bench_synthesis(
     seconds: Annotated[float, typer.Option(help="Length of each timed variant")] = 10.0,
     repeats: Annotated[int, typer.Option(min=1, max=50, help="Timed variants")] = 5,
     train_repeats: Annotated[int, typer.Option(min=1, max=20, help="Timed trainings")] = 3,
+    against: Annotated[
+        Path | None,
+        typer.Option(
+            "--against",
+            help="A folder of another system's BVH variants (on the takes' skeleton) to score "
+            "with the realism measures beside ours (JSON: ours, theirs)",
+        ),
+    ] = None,
+    seed: Annotated[int, typer.Option(help="With --against: our model's and variants' seed")] = 0,
+    param: Annotated[
+        list[str] | None,
+        typer.Option("--param", help="With --against: a model parameter NAME=VALUE"),
+    ] = None,
 ) -> None:
-    """Training and sampling time (medians), exact-versus-VFE SLFM baseline, machine (JSON)."""
+    """Training and sampling time (medians), exact-versus-VFE SLFM baseline, machine (JSON);
+    with --against, another system's variants scored beside ours."""
+    if against is not None:
+        from worker.synthesis.bench import bench_against
+
+        compared = bench_against(clips, against, seed=seed, params=_parse_params(param or []))
+        sys.stdout.write(json.dumps(compared, indent=2) + "\n")
+        return
     from worker.synthesis.bench import bench
 
     result = bench(clips, seconds=seconds, repeats=repeats, train_repeats=train_repeats)
@@ -215,52 +258,29 @@ def filmstrips_command(
     clip: Annotated[Path, typer.Option("--clip", help="A training clip to show beside them")],
     out: Annotated[Path, typer.Option("--out", help="Folder for the PNGs")],
     variants: Annotated[int, typer.Option(min=1, max=20)] = 3,
-    seconds: Annotated[float | None, typer.Option(help="Default: the clip's length")] = None,
+    seconds: Annotated[
+        float | None,
+        typer.Option(help="Default: the clip's length (with --loop: whole cycles near it)"),
+    ] = None,
     seed: Annotated[int, typer.Option()] = 0,
     panels: Annotated[int, typer.Option(min=2, max=16)] = 8,
+    loop: Annotated[bool, typer.Option(help="Variants whose end joins their start")] = False,
 ) -> None:
     """Filmstrips (common skeleton) of a training clip and of variants, one PNG each."""
     import numpy as np
 
     from motion.formats.bvh import read_bvh
-    from motion.kinematics import forward_kinematics
-    from motion.mapping import map_to_common
-    from motion.normalise import normalise
-    from motion.plot import plot_filmstrip
+    from worker.synthesis.filmstrips import write_filmstrips
     from worker.synthesis.model import MotionSynthesisModel
-
-    def strip(bvh: object, path: Path, title: str) -> None:
-        assert isinstance(bvh, BvhClipType)
-        motion = normalise(map_to_common(forward_kinematics(bvh)), mode="clip")
-        lifted = motion.positions.copy()
-        lifted[..., 1] += motion.root_trajectory[:, None, 1]
-        plot_filmstrip(lifted, path, fps=motion.fps, title=title, n_panels=panels)
-
-    from motion.clip import BvhClip as BvhClipType
 
     fitted = MotionSynthesisModel.load(model)
     train = read_bvh(clip)
-    out.mkdir(parents=True, exist_ok=True)
-    strip(train, out / "training.png", f"training clip {clip.name}")
     n = train.n_frames if seconds is None else round(seconds / fitted.structure_.frame_time)
-    pngs = [out / "training.png"]
-    for i in range(variants):
-        variant = fitted.sample(max(n, 4), np.random.default_rng([seed, i]))
-        pngs.append(out / f"variant_{i:03d}.png")
-        strip(variant, pngs[-1], f"variant {i} (seed {seed})")
-    _stack_pngs(pngs, out / "comparison.png")
-    err_console.print(f"wrote {variants + 1} filmstrips and comparison.png to {out}")
-
-
-def _stack_pngs(paths: list[Path], out: Path) -> None:
-    """One PNG with the given PNGs one under the other (left-aligned, white padding)."""
-    import matplotlib.image as mpimg
-    import numpy as np
-
-    images = [np.asarray(mpimg.imread(p), dtype=np.float32) for p in paths]
-    images = [im if im.shape[2] == 4 else np.dstack([im, np.ones(im.shape[:2])]) for im in images]
-    width = max(im.shape[1] for im in images)
-    rows = [
-        np.pad(im, ((0, 0), (0, width - im.shape[1]), (0, 0)), constant_values=1.0) for im in images
+    if loop and seconds is None:
+        n = fitted.loop_frames(n)  # whole cycles near the clip's length: the takes' tempo
+    drawn = [
+        fitted.sample(max(n, 8 if loop else 4), np.random.default_rng([seed, i]), loop=loop)
+        for i in range(variants)
     ]
-    mpimg.imsave(out, np.clip(np.concatenate(rows, axis=0), 0.0, 1.0))
+    write_filmstrips(train, clip.name, drawn, out, seed=seed, panels=panels)
+    err_console.print(f"wrote {variants + 1} filmstrips and comparison.png to {out}")

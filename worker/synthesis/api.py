@@ -78,20 +78,24 @@ def sample_variants(
     out_dir: Path,
     progress: Progress | None = None,
     compact: bool = False,
+    loop: bool = False,
 ) -> list[Variant]:
     """Write ``variants`` BVH files of ``seconds`` each to ``out_dir``; variant i is a function
-    of ``(seed, i)`` only."""
+    of ``(seed, i)`` only. With ``loop``, each variant's end joins its start
+    (:meth:`MotionSynthesisModel.sample_report`)."""
     if variants < 1:
         raise SynthesisError(f"variants must be at least 1, got {variants}")
     fps = 1.0 / model.structure_.frame_time
     n_frames = round(seconds * fps)
-    if n_frames < 4:
-        raise SynthesisError(f"{seconds} s is {n_frames} frames; a variant needs at least 4")
+    least = 8 if loop else 4
+    if n_frames < least:
+        kind = "a looping variant" if loop else "a variant"
+        raise SynthesisError(f"{seconds} s is {n_frames} frames; {kind} needs at least {least}")
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
     for i in range(variants):
         rng = np.random.default_rng([seed, i])
-        clip, rejected, accepted = model.sample_checked(n_frames, rng, compact=compact)
+        clip, rejected, accepted = model.sample_checked(n_frames, rng, compact=compact, loop=loop)
         path = write_bvh(clip, out_dir / f"variant_{i:03d}.bvh")
         written.append(Variant(path, rejected, accepted))
         if progress is not None:
@@ -108,6 +112,7 @@ def synthesise(
     out_dir: Path,
     progress: Progress | None = None,
     params: dict[str, Any] | None = None,
+    loop: bool = False,
 ) -> list[Variant]:
     """Train on ``clips`` and write ``variants`` variants of ``seconds`` seconds to ``out_dir``.
 
@@ -123,6 +128,8 @@ def synthesise(
         ``progress(stage, fraction)``; training reports ``fitting <unit>``, then ``sampling``.
     params : dict, optional
         Overrides of :class:`MotionSynthesisModel`'s constructor parameters.
+    loop : bool
+        Each variant's end joins its start (cyclic motions).
 
     Returns
     -------
@@ -137,4 +144,5 @@ def synthesise(
         seed=seed,
         out_dir=out_dir,
         progress=progress,
+        loop=loop,
     )

@@ -14,6 +14,7 @@ import functools
 import math
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -32,7 +33,14 @@ from worker.synthesis.baselines import perlin_variant
 from worker.synthesis.bench import timing_targets
 from worker.synthesis.errors import SynthesisError
 from worker.synthesis.footcontact import foot_slide
-from worker.synthesis.model import MotionSynthesisModel
+from worker.synthesis.longloop import (
+    long_measures,
+    long_targets,
+    loop_targets,
+    realism_summary,
+    seam_measures,
+)
+from worker.synthesis.model import MotionSynthesisModel, SampleReport
 from worker.synthesis.realism import (
     COPY_TOLERANCE,
     copied_stretches,
@@ -189,6 +197,7 @@ def realism_measures(
     s: Structure,
     *,
     random_state: int = 0,
+    reference: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The realism measures of issue 16, each per clip and against the takes' own range.
 
@@ -202,6 +211,10 @@ def realism_measures(
         The model's structure (pelvis, feet, up axis, unit).
     random_state : int
         Of the two-sample classifiers.
+    reference : dict, optional
+        The result of an earlier call on the same takes and Perlin clips: its ``two_sample``
+        ``perlin`` and ``takes_vs_takes`` figures are reused (``perlin`` and ``seq_perlin`` are
+        then not read).
 
     Returns
     -------
@@ -229,6 +242,12 @@ def realism_measures(
         return {"variants": variants, "training": spread_range(takes)}
 
     lo, hi = min(speed_t), max(speed_t)
+    if reference is not None:
+        perlin_two = reference["two_sample"]["perlin"]
+        takes_two = reference["two_sample"]["takes_vs_takes"]
+    else:
+        perlin_two = two_sample_accuracy(seq_train, seq_perlin, DTW_FPS, random_state=random_state)
+        takes_two = takes_vs_takes(seq_train, DTW_FPS, random_state=random_state)
     return {
         "root_speed_cm_s": {
             "variants": speed_v,
@@ -249,10 +268,8 @@ def realism_measures(
             "variants": two_sample_accuracy(
                 seq_train, seq_synth, DTW_FPS, random_state=random_state
             ),
-            "perlin": two_sample_accuracy(
-                seq_train, seq_perlin, DTW_FPS, random_state=random_state
-            ),
-            "takes_vs_takes": takes_vs_takes(seq_train, DTW_FPS, random_state=random_state),
+            "perlin": perlin_two,
+            "takes_vs_takes": takes_two,
         },
     }
 
@@ -301,7 +318,9 @@ def run_synthesis_eval(
     dict
         The keys of the issue (``variation``, ``variation_training``, ``variation_perlin``,
         ``jerk_ratio``, ``jerk_ratio_perlin``, ``foot_slide_cm_per_s``, ``class_kept``,
-        ``min_dtw_to_training``, ``train_s``, ``s_per_synth_second``) and the checks.
+        ``min_dtw_to_training``, ``train_s``, ``s_per_synth_second``) and the checks; with
+        ``long_factor`` also ``long``, with ``loop`` also ``loop`` (docs/synthesis.md, "Long
+        and looping variants").
     """
     with one_blas_thread():
         return _run_synthesis_eval(clips, **kwargs)
@@ -321,10 +340,16 @@ def _run_synthesis_eval(
     params: dict[str, Any] | None = None,
     foot_cleanup: bool = True,
     progress: Progress | None = None,
+    long_factor: float | None = None,
+    long_variants: int = 5,
+    loop: bool = False,
 ) -> dict[str, Any]:
     """:func:`run_synthesis_eval` (``model``: a fitted model instead of training one;
     ``params``: constructor parameters of :class:`MotionSynthesisModel` to change, for the
-    ablations of docs/synthesis.md; ``foot_cleanup``: False to skip the foot clean-up)."""
+    ablations of docs/synthesis.md; ``foot_cleanup``: False to skip the foot clean-up;
+    ``long_factor``: also ``long``, ``long_variants`` variants of that many times the takes'
+    mean length (:func:`_long_eval`); ``loop``: also ``loop``, ``variants`` looping variants
+    of about the evaluation's length (:func:`_loop_eval`))."""
 
     def say(stage: str, frac: float) -> None:
         if progress is not None:
@@ -449,9 +474,171 @@ def _run_synthesis_eval(
     )
     _realism_figure(result["realism"], out_dir / "realism.png")
     result["realism_targets"] = realism_targets(result)
+    others = _Reference(train, seq_train, v_train, lib_seqs, lib_classes, target, result["realism"])
+    if long_factor is not None:
+        say("long variants", 0.0)
+        n_long = round(long_factor * float(np.mean([c.n_frames for c in train])))
+        result["long"] = _long_eval(
+            model, others, n_long, long_variants, seed, foot_cleanup, out_dir / "long"
+        )
+        result["long"]["factor"] = long_factor
+        _long_pace_figure(result["long"], out_dir / "long_pace.png")
+    if loop:
+        say("looping variants", 0.0)
+        result["loop"] = _loop_eval(model, others, n_frames, variants, seed, out_dir / "loop")
     say("done", 1.0)
     out: dict[str, Any] = _finite(result)
     return out
+
+
+@dataclass(frozen=True)
+class _Reference:
+    """What further variant sets (long, looping) are measured against: the takes, their
+    sequences and variation, the library's sequences and classes, the takes' class, and the
+    main set's realism measures (for the takes' and Perlin's two-sample figures)."""
+
+    train: list[BvhClip]
+    seq_train: list[FloatArray]
+    variation_training: float
+    lib_seqs: list[FloatArray]
+    lib_classes: list[str]
+    target: str
+    realism: dict[str, Any]
+
+
+def _set_measures(
+    ref: _Reference, clips: list[BvhClip], s: Structure, random_state: int
+) -> dict[str, Any]:
+    """Variation, class kept and the realism measures of a set of variants against the takes.
+
+    Returns
+    -------
+    dict
+        ``variation`` (None for one variant), ``variation_training``, ``class_kept``,
+        ``realism`` (:func:`realism_measures`) and ``summary``
+        (:func:`~worker.synthesis.longloop.realism_summary`).
+    """
+    seqs = [dtw_sequence(c) for c in clips]
+    kept = [
+        ref.lib_classes[int(np.argmin(dtw_distances(q, ref.lib_seqs)))] == ref.target for q in seqs
+    ]
+    realism = realism_measures(
+        ref.train,
+        clips,
+        [],
+        ref.seq_train,
+        seqs,
+        [],
+        s,
+        random_state=random_state,
+        reference=ref.realism,
+    )
+    return {
+        "variation": mean_pairwise(seqs) if len(seqs) > 1 else float("nan"),
+        "variation_training": ref.variation_training,
+        "class_kept": float(np.mean(kept)),
+        "realism": realism,
+        "summary": realism_summary(realism),
+    }
+
+
+def _sample_reports(
+    model: MotionSynthesisModel,
+    n_frames: int,
+    count: int,
+    rng: np.random.Generator,
+    out_dir: Path,
+    **kwargs: Any,
+) -> tuple[list[SampleReport], float]:
+    """``count`` variants of ``n_frames`` (written to ``out_dir``) and the sampling time per
+    synthesised second."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    began = time.perf_counter()
+    reports = [model.sample_report(n_frames, rng, **kwargs) for _ in range(count)]
+    per_second = (time.perf_counter() - began) / (count * n_frames * model.structure_.frame_time)
+    for i, r in enumerate(reports):
+        write_bvh(r.clip, out_dir / f"variant_{i:03d}.bvh")
+    return reports, per_second
+
+
+def _long_eval(
+    model: MotionSynthesisModel,
+    ref: _Reference,
+    n_frames: int,
+    count: int,
+    seed: int,
+    foot_cleanup: bool,
+    out_dir: Path,
+) -> dict[str, Any]:
+    """Long variants (``n_frames`` each): :func:`~worker.synthesis.longloop.long_measures`,
+    :func:`_set_measures` and :func:`~worker.synthesis.longloop.long_targets`."""
+    s = model.structure_
+    rng = np.random.default_rng([seed, 1])
+    reports, per_second = _sample_reports(
+        model, n_frames, count, rng, out_dir, foot_cleanup=foot_cleanup
+    )
+    out = long_measures(ref.train, reports, s)
+    out.update(_set_measures(ref, [r.clip for r in reports], s, seed))
+    out["s_per_synth_second"] = per_second
+    out["targets"] = long_targets(out)
+    return out
+
+
+def _loop_eval(
+    model: MotionSynthesisModel,
+    ref: _Reference,
+    n_frames: int,
+    count: int,
+    seed: int,
+    out_dir: Path,
+) -> dict[str, Any]:
+    """Looping variants of about ``n_frames`` (:meth:`MotionSynthesisModel.loop_frames`: a
+    whole number of cycles at the takes' mean tempo): ``seam``
+    (:func:`~worker.synthesis.longloop.seam_measures`), :func:`_set_measures` and
+    :func:`~worker.synthesis.longloop.loop_targets`."""
+    s = model.structure_
+    n_frames = model.loop_frames(n_frames)
+    rng = np.random.default_rng([seed, 2])
+    reports, per_second = _sample_reports(model, n_frames, count, rng, out_dir, loop=True)
+    clips = [r.clip for r in reports]
+    out: dict[str, Any] = {
+        "variants": count,
+        "frames": n_frames,
+        "seconds": n_frames * s.frame_time,
+        "seam": seam_measures(ref.train, clips, s),
+        "rejected_draws": sum(r.rejected for r in reports),
+        "unaccepted_variants": sum(not r.accepted for r in reports),
+    }
+    out.update(_set_measures(ref, clips, s, seed))
+    out["s_per_synth_second"] = per_second
+    out["targets"] = loop_targets(out["seam"], out)
+    return out
+
+
+def _long_pace_figure(long: dict[str, Any], path: Path) -> None:
+    """Pace per tenth of every long variant (grey; their mean in blue) against the takes'
+    range of mean speeds ±5 % (band)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pace = long["pace_cm_s"]
+    lo, hi = pace["training"]["min"], pace["training"]["max"]
+    parts = np.arange(1, long["parts"] + 1)
+    fig, ax = plt.subplots(figsize=(7, 3.2))
+    ax.axhspan(0.95 * lo, 1.05 * hi, color="0.92", label="takes' range ±5 %")
+    ax.axhspan(lo, hi, color="0.8", label="takes' range")
+    for v in pace["variants"]:
+        ax.plot(parts, v, color="0.5", lw=0.8)
+    ax.plot(parts, [b["mean"] for b in pace["by_part"]], "o-", color="C0", label="mean")
+    ax.set_xlabel(f"tenth of the variant ({long['seconds']:.0f} s)")
+    ax.set_ylabel("mean pelvis speed (cm/s)")
+    ax.set_title(f"{long['variants']} variants of {long['factor']:g}× the takes' mean length")
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
 
 
 def realism_targets(result: dict[str, Any]) -> dict[str, bool]:

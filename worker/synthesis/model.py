@@ -39,11 +39,12 @@ pace decays towards a walk (see docs/synthesis.md).
 
 from __future__ import annotations
 
+import itertools
 import logging
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -300,6 +301,68 @@ def _sample_loop(
             frames[t, 3 * jm + 3 * k] = c * v[0] - s * v[2]
             frames[t, 3 * jm + 3 * k + 1] = v[1]
             frames[t, 3 * jm + 3 * k + 2] = s * v[0] + c * v[2]
+
+
+_KINEMATIC = ("local", "root_rot", "root_pos", "yaw")
+LOOP_SKIP_S = 0.25
+"""A looping variant's draw starts this long before the variant: its first frames (frames
+1–3 come from their own conditionals) settle into the gait before the seam sees them."""
+
+
+@dataclass(frozen=True)
+class Segment:
+    """A piece of a variant and its acceptance test: frames ``begin`` to ``end − 1``, the draws
+    rejected before the kept one, and whether the kept one passed."""
+
+    begin: int
+    end: int
+    rejected: int
+    accepted: bool
+
+
+@dataclass(frozen=True)
+class SampleReport:
+    """A sampled variant and its acceptance record (:meth:`MotionSynthesisModel.sample_report`).
+
+    Attributes
+    ----------
+    clip : BvhClip
+    segments : list of Segment
+        One for a variant drawn whole, one per piece of a long one, in the variant's frames
+        (the first begins at 0, the last ends at ``clip.n_frames``).
+    loop : bool
+        Whether the variant's end joins its start.
+    """
+
+    clip: BvhClip
+    segments: list[Segment]
+    loop: bool = False
+
+    @property
+    def rejected(self) -> int:
+        """Draws rejected in all."""
+        return sum(s.rejected for s in self.segments)
+
+    @property
+    def accepted(self) -> bool:
+        """Every piece passed the acceptance test."""
+        return all(s.accepted for s in self.segments)
+
+
+def _crop(motion: Motion, begin: int, end: int, heading: float) -> Motion:
+    """Frames ``begin`` to ``end − 1`` of a motion whose heading at ``begin`` is ``heading``,
+    moved so that it starts at the origin facing heading 0 (as a variant drawn from frame 0
+    does); the height is kept."""
+    undo = yaw_matrix(np.array(-heading))
+    pos = motion.root_pos[begin:end].copy()
+    origin = pos[0].copy()
+    origin[1] = 0.0
+    return Motion(
+        local=motion.local[begin:end],
+        root_rot=np.einsum("ab,fbc->fac", undo, motion.root_rot[begin:end]),
+        root_pos=(pos - origin) @ undo.T,
+        frames=motion.frames[begin:end],
+    )
 
 
 class MotionSynthesisModel(Estimator):
@@ -748,39 +811,109 @@ class MotionSynthesisModel(Estimator):
         self, frames: FloatArray, motion: dict[str, FloatArray], rng: np.random.Generator
     ) -> Motion:
         """Frames 4 onwards of a variant whose first three frames are drawn (in place)."""
-        s = self.structure_
-        n_frames, width = frames.shape
+        n_frames = frames.shape[0]
+        betas = self._function(rng)
+        xi = self._innovations(rng, n_frames)
+        self._clock(frames, rng)
+        self._run_loop(frames, motion, xi, betas, 3, n_frames)
+        return Motion(
+            local=motion["local"],
+            root_rot=motion["root_rot"],
+            root_pos=motion["root_pos"],
+            frames=frames,
+        )
+
+    def _function(self, rng: np.random.Generator) -> list[FloatArray]:
+        """The ``t > 3`` SLFMs' functions of one draw (posterior means, or per-draw samples)."""
         if self.function_scale > 0:
-            betas = [
+            return [
                 self.models_[f"{u.name}/4"].sample_function(rng, scale=self.function_scale)
                 for u in self.units_
             ]
-        else:
-            betas = self._mean_betas
+        return list(self._mean_betas)
+
+    def _innovations(self, rng: np.random.Generator, n_frames: int) -> FloatArray:
+        """Per-frame output noise of shape (n_frames, outputs): unit variance, correlated in
+        time over ``noise_frames_`` (σ, frames), times ``noise_scale``."""
         xi = rng.standard_normal((n_frames, int(self._packed["out_off"][-1])))
+        return self._colour(xi)
+
+    def _colour(self, xi: FloatArray, mode: str = "wrap") -> FloatArray:
+        """White innovations (n_frames, outputs) correlated in time (``mode``: the filter's
+        boundary, :func:`scipy.ndimage.gaussian_filter1d`), times ``noise_scale``."""
         noise_frames = getattr(self, "noise_frames_", self.noise_frames)
         if noise_frames > 0:
             # Temporally correlated innovations (unit variance per frame): the noise is smooth,
             # the learned dynamics keep their sharpness (no blending of the whole signal).
             from scipy.ndimage import gaussian_filter1d
 
-            xi = gaussian_filter1d(xi, noise_frames, axis=0, mode="wrap")
+            xi = gaussian_filter1d(xi, noise_frames, axis=0, mode=mode)
             xi *= math.sqrt(2.0 * math.sqrt(math.pi) * noise_frames)
-        xi *= self.noise_scale
-        if self.phase_weight > 0:
-            # The phase clock: a training clip's start phase, a tempo within the training range.
-            tempo = self.phase_tempo_
-            rate = float(np.clip(rng.normal(tempo.mean(), tempo.std()), tempo.min(), tempo.max()))
-            angle = self.phase_start_[rng.integers(tempo.size)] + rate * np.arange(n_frames)
-            frames[:, width - 3] = np.cos(angle)
-            frames[:, width - 2] = np.sin(angle)
-            frames[:, width - 1] = rate
+        out: FloatArray = xi * self.noise_scale
+        return out
+
+    def _clock(
+        self, frames: FloatArray, rng: np.random.Generator, cycle_frames: int | None = None
+    ) -> None:
+        """Write the phase clock into ``frames`` (in place): a training clip's start phase, a
+        tempo within the training range; with ``cycle_frames``, the tempo nearest to it that
+        fits a whole number of cycles into ``cycle_frames`` frames (a loop)."""
+        if self.phase_weight <= 0:
+            return
+        n_frames, width = frames.shape
+        tempo = self.phase_tempo_
+        rate = float(np.clip(rng.normal(tempo.mean(), tempo.std()), tempo.min(), tempo.max()))
+        if cycle_frames is not None and abs(rate) > 0:
+            rate = math.copysign(self._loop_rate(abs(rate), cycle_frames), rate)
+        angle = self.phase_start_[rng.integers(tempo.size)] + rate * np.arange(n_frames)
+        frames[:, width - 3] = np.cos(angle)
+        frames[:, width - 2] = np.sin(angle)
+        frames[:, width - 1] = rate
+
+    def _loop_rate(self, rate: float, cycle_frames: int) -> float:
+        """The tempo (rad/frame, positive) with a whole number of cycles in ``cycle_frames``
+        frames: of the whole numbers just below and above ``rate``'s, the one whose tempo is
+        nearest the takes' range, then nearest ``rate`` (a tempo outside the takes' range
+        damps the gait; :meth:`loop_frames` gives lengths that need no change)."""
+        speeds = np.abs(self.phase_tempo_)
+        lo, hi = float(speeds.min()), float(speeds.max())
+        cycles = rate * cycle_frames / (2.0 * math.pi)
+
+        def cost(k: int) -> tuple[float, float]:
+            r = 2.0 * math.pi * k / cycle_frames
+            return max(0.0, lo - r, r - hi), abs(r - rate)
+
+        best = min({max(1, math.floor(cycles)), max(1, math.ceil(cycles))}, key=cost)
+        return 2.0 * math.pi * best / cycle_frames
+
+    def loop_frames(self, n_frames: int) -> int:
+        """The length nearest ``n_frames`` (at least 8 frames) that holds a whole number of
+        gait cycles at the takes' mean tempo: a looping variant of that length keeps its tempo
+        (``n_frames`` itself without the clock)."""
+        rate = float(np.mean(np.abs(self.phase_tempo_))) if self.phase_weight > 0 else 0.0
+        if rate <= 0:
+            return max(8, n_frames)
+        period = 2.0 * math.pi / rate
+        return max(8, round(max(1, round(n_frames / period)) * period))
+
+    def _run_loop(
+        self,
+        frames: FloatArray,
+        motion: dict[str, FloatArray],
+        xi: FloatArray,
+        betas: list[FloatArray],
+        begin: int,
+        end: int,
+    ) -> None:
+        """Draw frames ``begin`` to ``end − 1`` (in place) with the compiled loop; the
+        kinematic state (``world_r``, ``world_p``) is that of frame ``begin − 1``."""
+        s = self.structure_
         k = self._packed
         beta_flat = np.concatenate([b.ravel() for b in betas])
         beta_off = np.concatenate([[0], np.cumsum([b.size for b in betas])[:-1]]).astype(np.int64)
         _sample_loop(
-            frames,
-            3,
+            frames[:end],
+            begin,
             k["in_idx"],
             k["in_off"],
             k["x_mean"],
@@ -805,19 +938,13 @@ class MotionSynthesisModel(Estimator):
             s.subtree,
             s.parents,
             s.offsets_cm,
-            motion["local"],
-            motion["yaw"],
-            motion["root_pos"],
-            motion["root_rot"],
+            motion["local"][:end],
+            motion["yaw"][:end],
+            motion["root_pos"][:end],
+            motion["root_rot"][:end],
             motion["world_r"],
             motion["world_p"],
             np.zeros((s.n_modelled, 3)),
-        )
-        return Motion(
-            local=motion["local"],
-            root_rot=motion["root_rot"],
-            root_pos=motion["root_pos"],
-            frames=frames,
         )
 
     def motion_from_frames(self, frames: FloatArray) -> Motion:
@@ -897,10 +1024,13 @@ class MotionSynthesisModel(Estimator):
         *,
         foot_cleanup: bool = True,
         compact: bool = False,
+        loop: bool = False,
     ) -> BvhClip:
         """One variant as a BVH clip on the training skeleton (:meth:`sample_checked` without
         the rejection count)."""
-        return self.sample_checked(n_frames, rng, foot_cleanup=foot_cleanup, compact=compact)[0]
+        return self.sample_checked(
+            n_frames, rng, foot_cleanup=foot_cleanup, compact=compact, loop=loop
+        )[0]
 
     def sample_checked(
         self,
@@ -909,6 +1039,7 @@ class MotionSynthesisModel(Estimator):
         *,
         foot_cleanup: bool = True,
         compact: bool = False,
+        loop: bool = False,
     ) -> tuple[BvhClip, int, bool]:
         """One variant as a BVH clip on the training skeleton, with the acceptance test.
 
@@ -923,6 +1054,8 @@ class MotionSynthesisModel(Estimator):
         compact : bool
             Make the pelvis the root and drop the constant position channels below it
             (:func:`~worker.synthesis.representation.compact_clip`).
+        loop : bool
+            The variant's end joins its start (:meth:`sample_report`).
 
         Returns
         -------
@@ -932,36 +1065,86 @@ class MotionSynthesisModel(Estimator):
         accepted : bool
             False if every allowed draw failed the test (the closest one is returned).
         """
+        r = self.sample_report(n_frames, rng, foot_cleanup=foot_cleanup, compact=compact, loop=loop)
+        return r.clip, r.rejected, r.accepted
+
+    def segment_frames(self) -> int:
+        """Length (frames) of the pieces a long variant is drawn and tested in: the training
+        clips' mean length, at least one second."""
+        mean = self.n_training_frames_ / max(1, len(self.starts_))
+        return max(round(1.0 / self.structure_.frame_time), round(mean))
+
+    def sample_report(
+        self,
+        n_frames: int,
+        rng: np.random.Generator,
+        *,
+        foot_cleanup: bool = True,
+        compact: bool = False,
+        loop: bool = False,
+    ) -> SampleReport:
+        """One variant, with the acceptance test's record piece by piece.
+
+        A variant up to 1.5 × :meth:`segment_frames` is drawn whole and redrawn (frames 4 on)
+        while it fails the acceptance test. A longer one is drawn piece by piece, each piece
+        about a training clip long, continuing from the previous piece's last two frames, and
+        each piece is tested and redrawn on its own (the test's 1-s windows and mean pace are
+        the takes'; testing a 10× variant whole would fail almost every draw somewhere). The
+        phase clock runs over the whole variant.
+
+        With ``loop``, the clock's tempo is one that fits a whole number of cycles in
+        ``n_frames`` (:meth:`_loop_rate`; :meth:`loop_frames` gives lengths that keep the
+        takes' tempo); the draw starts :data:`LOOP_SKIP_S` before the variant and runs L = 0.5 s
+        past its end, and the frames past the end are cross-faded into the first L frames
+        (:meth:`_close_loop`: the step across the seam is one of the draw's own); the foot
+        clean-up then runs on the variant repeated three times and keeps the middle copy, so
+        its end continues into its start (its pace gain is smoothed over a second, its floor
+        is a percentile: a shorter padding left the two sides of the seam cleaned apart).
+
+        Parameters
+        ----------
+        n_frames : int
+            At least 4 (at least 8 with ``loop``).
+        rng : numpy.random.Generator
+        foot_cleanup, compact, loop : bool
+            As in :meth:`sample_checked`.
+
+        Returns
+        -------
+        SampleReport
+        """
         from scipy.ndimage import gaussian_filter1d
 
-        best: FloatArray | None = None
-        best_violation = np.inf
-        rejected = 0
-        start, state = self._sample_start(n_frames, rng)
-        for _ in range(max(0, self.accept_retries) + 1):
-            # a rejected draw is redrawn from frame 4 on (the first three frames are kept)
-            frames = start.copy()
-            kin = {key: value.copy() for key, value in state.items()}
-            candidate = self._smoothed(self._sample_rest(frames, kin, rng).frames)
-            if self.accept_retries <= 0:
-                best, best_violation = candidate, 0.0
-                break
-            violation = self.acceptance_violation(candidate)
-            if violation < best_violation:
-                best, best_violation = candidate, violation
-            if violation == 0.0:
-                break
-            rejected += 1
-        assert best is not None
-        frames = best
+        if loop and n_frames < 8:
+            raise ValueError(f"a looping variant needs at least 8 frames, got {n_frames}")
+        fps = 1.0 / self.structure_.frame_time
+        extra = min(max(2, round(0.5 * fps)), n_frames // 2) if loop else 0
+        skip = round(LOOP_SKIP_S * fps) if loop else 0
+        total = skip + n_frames + extra
+        seg = self.segment_frames()
+        if total <= 1.5 * seg:
+            frames, violation, rejected = self._draw_whole(total, rng, n_frames if loop else None)
+            segments = [Segment(0, total, rejected, violation == 0.0)]
+        else:
+            frames, segments = self._draw_pieces(total, seg, rng, n_frames if loop else None)
         jm = self.structure_.n_modelled
+        if loop:
+            frames = self._close_loop(frames[skip:], n_frames, extra)
+            # the skipped start and the overlap past the end are not in the variant
+            segments = [
+                replace(sg, begin=max(0, sg.begin - skip), end=min(sg.end - skip, n_frames))
+                for sg in segments
+            ]
         if self.heading_envelope:
             # Keep the slow part of the heading within the range the training clips turned.
             yaw = np.concatenate([[0.0], np.cumsum(frames[1:, 6 * jm + 6])])
-            slow = gaussian_filter1d(yaw, 0.5 / self.structure_.frame_time, mode="nearest")
+            slow = gaussian_filter1d(yaw, 0.5 * fps, mode="nearest")
             limit = self.heading_range_
             yaw = yaw - (slow - np.clip(slow, -limit, limit))
             frames[1:, 6 * jm + 6] = np.diff(yaw)
+        pad = n_frames if loop else 0
+        if pad:
+            frames = np.concatenate([frames[-pad:], frames, frames[:pad]])
         motion = self.motion_from_frames(frames)
         if foot_cleanup:
             motion = clean_foot_contacts(
@@ -972,10 +1155,130 @@ class MotionSynthesisModel(Estimator):
                 ik=self.foot_ik,
                 ik_smooth_frames=self.foot_ik_smooth_frames,
             )
+        if pad:
+            heading = float(frames[1 : pad + 1, 6 * jm + 6].sum())
+            motion = _crop(motion, pad, pad + n_frames, heading)
         clip = to_clip(self.structure_, motion.local, motion.root_rot, motion.root_pos)
         clip = compact_clip(clip, self.structure_) if compact else clip
-        accepted = best_violation == 0.0
-        return clip, rejected - (0 if accepted else 1), accepted
+        return SampleReport(clip=clip, segments=segments, loop=loop)
+
+    def _draw_whole(
+        self, n_frames: int, rng: np.random.Generator, cycle_frames: int | None
+    ) -> tuple[FloatArray, float, int]:
+        """Frame vectors of one draw that passes the acceptance test (or the closest of
+        ``accept_retries + 1``), its violation and the rejected draws before it."""
+        best: FloatArray | None = None
+        best_violation = np.inf
+        rejected = 0
+        start, state = self._sample_start(n_frames, rng)
+        for _ in range(max(0, self.accept_retries) + 1):
+            # a rejected draw is redrawn from frame 4 on (the first three frames are kept)
+            frames = start.copy()
+            kin = {key: value.copy() for key, value in state.items()}
+            if cycle_frames is None:
+                raw = self._sample_rest(frames, kin, rng).frames
+            else:
+                betas = self._function(rng)
+                xi = self._innovations(rng, n_frames)
+                self._clock(frames, rng, cycle_frames)
+                self._run_loop(frames, kin, xi, betas, 3, n_frames)
+                raw = frames
+            candidate = self._smoothed(raw)
+            if self.accept_retries <= 0:
+                return candidate, 0.0, 0
+            violation = self.acceptance_violation(candidate)
+            if violation < best_violation:
+                best, best_violation = candidate, violation
+            if violation == 0.0:
+                break
+            rejected += 1
+        assert best is not None
+        return best, float(best_violation), rejected - (0 if best_violation == 0.0 else 1)
+
+    def _draw_pieces(
+        self, n_frames: int, seg: int, rng: np.random.Generator, cycle_frames: int | None
+    ) -> tuple[FloatArray, list[Segment]]:
+        """Frame vectors of a long variant drawn and tested piece by piece (about ``seg``
+        frames each; the last piece takes the remainder)."""
+        frames, motion = self._sample_start(n_frames, rng)
+        self._clock(frames, rng, cycle_frames)
+        betas = self._function(rng)
+        raw = rng.standard_normal((n_frames, int(self._packed["out_off"][-1])))
+        n_pieces = max(1, round(n_frames / seg))
+        bounds = np.linspace(0, n_frames, n_pieces + 1).round().astype(int)
+        bounds[0] = 3
+        context = 8  # frames of noise before a piece that its colouring sees
+        segments: list[Segment] = []
+        for a, b in itertools.pairwise(bounds.tolist()):
+            state = {key: motion[key].copy() for key in ("world_r", "world_p")}
+            kept: FloatArray | None = None
+            kept_raw: FloatArray | None = None
+            kept_state: dict[str, FloatArray] = {}
+            kept_end: dict[str, FloatArray] = {}
+            best_violation = np.inf
+            rejected = 0
+            lo = max(0, a - context)
+            xi = np.zeros_like(raw)
+            for _ in range(max(0, self.accept_retries) + 1):
+                motion["world_r"][:], motion["world_p"][:] = state["world_r"], state["world_p"]
+                raw[a:b] = rng.standard_normal((b - a, raw.shape[1]))
+                # not "wrap": the piece's last frames would be coloured by its context's noise
+                xi[lo:b] = self._colour(raw[lo:b].copy(), mode="reflect")
+                self._run_loop(frames, motion, xi, betas, a, b)
+                if self.accept_retries <= 0:
+                    best_violation = 0.0
+                    break
+                violation = self.acceptance_violation(self._smoothed(frames[max(0, a - 1) : b]))
+                if violation < best_violation:
+                    best_violation = violation
+                    kept, kept_raw = frames[a:b].copy(), raw[a:b].copy()
+                    kept_state = {k: motion[k][a:b].copy() for k in _KINEMATIC}
+                    kept_end = {k: motion[k].copy() for k in ("world_r", "world_p")}
+                if violation == 0.0:
+                    break
+                rejected += 1
+            accepted = best_violation == 0.0
+            if not accepted and kept is not None and kept_raw is not None:
+                # the closest draw, and its noise (the next piece's colouring sees its end)
+                frames[a:b], raw[a:b] = kept, kept_raw
+                for k in _KINEMATIC:
+                    motion[k][a:b] = kept_state[k]
+                motion["world_r"][:], motion["world_p"][:] = (
+                    kept_end["world_r"],
+                    kept_end["world_p"],
+                )
+            segments.append(
+                Segment(0 if a == 3 else a, b, rejected - (0 if accepted else 1), accepted)
+            )
+        return self._smoothed(frames), segments
+
+    def _close_loop(self, frames: FloatArray, n_frames: int, extra: int) -> FloatArray:
+        """The first ``n_frames`` frame vectors, their first ``extra`` frames cross-faded from
+        the frames drawn past the end (``n_frames`` onwards) into their own.
+
+        Frame 0 is frame ``n_frames`` (the weight of the start is 0 there), so the step from
+        the last frame across the seam, and the step after it, are steps of one draw; the
+        blend to the start's own frames is a smoothstep over ``extra`` frames (rotations, root
+        pose and motion; the clock has a whole number of cycles in ``n_frames``, so both are in
+        phase).
+
+        Parameters
+        ----------
+        frames : ndarray of shape (n_frames + extra, width)
+        n_frames, extra : int
+
+        Returns
+        -------
+        ndarray of shape (n_frames, width)
+        """
+        jm = self.structure_.n_modelled
+        cols = np.r_[0 : 3 * jm, 6 * jm : 6 * jm + 7]
+        out = frames[:n_frames].copy()
+        u = np.arange(extra) / extra
+        w = (u * u * (3.0 - 2.0 * u))[:, None]  # smoothstep, 0 at frame 0
+        tail = frames[n_frames : n_frames + extra][:, cols]
+        out[:extra, cols] = (1.0 - w) * tail + w * out[:extra, cols]
+        return out
 
     # --- persistence ------------------------------------------------------------------------
     def save(self, path: str | Path) -> Path:

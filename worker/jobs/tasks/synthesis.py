@@ -36,6 +36,7 @@ class SynthesisParameters(BaseModel):
     variants: int = Field(5, ge=1, le=200)
     seconds: float = Field(5.0, gt=0.0, le=120.0, description="Length of each variant")
     seed: int = Field(0, ge=0, le=2**32 - 1)
+    loop: bool = Field(False, description="Each variant's end joins its start (cyclic motions)")
 
     @field_validator("uploads")
     @classmethod
@@ -86,6 +87,7 @@ def synthesis(ctx: TaskContext, params: SynthesisParameters) -> dict[str, Any]:
             seed=params.seed,
             out_dir=ctx.output_dir,
             progress=progress,
+            loop=params.loop,
         )
     except MotionError as exc:
         raise PermanentTaskError(f"{exc.kind}: {exc}") from exc
@@ -94,6 +96,7 @@ def synthesis(ctx: TaskContext, params: SynthesisParameters) -> dict[str, Any]:
         "variants": [v.path.name for v in written],
         "seconds": params.seconds,
         "seed": params.seed,
+        "loop": params.loop,
         # Takes of one actor whose bone lengths differ slightly were retargeted to the first's.
         "notes": list(model.training_notes_),
         "acceptance": {
