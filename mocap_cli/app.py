@@ -27,6 +27,7 @@ from mocap_cli.index import index_app
 from mocap_cli.index import search as search_command
 from mocap_cli.serve import keys_app, serve
 from mocap_cli.synth import bench_synthesis, eval_synthesis, synth_app
+from mocap_cli.variants import variants_command
 from mocap_cli.worker import jobs_bench, worker_command
 from motion.errors import MotionError
 
@@ -277,6 +278,7 @@ def plot(
 
 # Registration order is the order of `mocap --help`.
 app.command("search")(search_command)
+app.command("variants")(variants_command)
 app.command("correct")(correct)
 app.command("worker")(worker_command)
 app.command("serve")(serve)

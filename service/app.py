@@ -26,7 +26,17 @@ from service.errors import install_error_handlers
 from service.index_holder import IndexHolder
 from service.metrics import Metrics, MetricsMiddleware
 from service.rate_limit import RateLimiter
-from service.routers import clips, health, jobs, library, search, stream, viewer
+from service.routers import (
+    clips,
+    health,
+    jobs,
+    library,
+    search,
+    search_variants,
+    stream,
+    viewer,
+)
+from service.search_variants import VariantsRequest
 from service.state import AppState
 from worker.jobs.runtime import start_jobs_runtime
 
@@ -44,7 +54,8 @@ API key in the `X-API-Key` header (`mocap keys create`). Errors have the body
 Background jobs: each kind has its own route, `POST /v1/jobs/<kind>`, whose body is that kind's
 parameters (`index-add`, `synthesis`, `correction`, and the diagnostics `noop` and `sleep`);
 files they need are uploaded first with `POST /v1/uploads`. Poll `GET /v1/jobs/{job_id}` and
-fetch `GET /v1/jobs/{job_id}/result` once it has succeeded.
+fetch `GET /v1/jobs/{job_id}/result` once it has succeeded. `POST /v1/search/variants` ("more
+like this") searches and submits a `synthesis` job on the best results of one skeleton at once.
 """
 
 
@@ -63,10 +74,12 @@ def _openapi(app: FastAPI) -> dict[str, Any]:
             routes=app.routes,
         )
         components = schema.setdefault("components", {}).setdefault("schemas", {})
-        extra = FramesSearchRequest.model_json_schema(ref_template="#/components/schemas/{model}")
-        for name, sub in extra.pop("$defs", {}).items():
-            components.setdefault(name, sub)
-        components["FramesSearchRequest"] = extra
+        # JSON bodies the routes read themselves (beside multipart), named by openapi_extra
+        for model in (FramesSearchRequest, VariantsRequest):
+            extra = model.model_json_schema(ref_template="#/components/schemas/{model}")
+            for name, sub in extra.pop("$defs", {}).items():
+                components.setdefault(name, sub)
+            components[model.__name__] = extra
         app.openapi_schema = schema
     return app.openapi_schema
 
@@ -145,6 +158,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for router in (
         health.router,
         search.router,
+        search_variants.router,
         clips.router,
         library.router,
         jobs.kinds_router(),

@@ -52,12 +52,15 @@ HolderDep = Annotated[IndexHolder, Depends(get_holder)]
 IndexDep = Annotated[LibraryIndex, Depends(get_index)]
 
 
-def authorise(state: AppState, token: str | None, scope: str) -> ApiKey:
-    """The key of a token, if it carries ``scope`` and is within its rate limit."""
+def authorise(state: AppState, token: str | None, *scopes: str) -> ApiKey:
+    """The key of a token, if it carries every one of ``scopes`` and is within its rate limit."""
     key = state.verifier.verify(token)
-    if scope not in key.scopes:
+    missing = [scope for scope in scopes if scope not in key.scopes]
+    if missing:
+        lacks = " and ".join(repr(scope) for scope in missing)
+        plural = "s" if len(missing) > 1 else ""
         raise ForbiddenError(
-            f"this key lacks the {scope!r} scope (it has: {', '.join(key.scopes)})"
+            f"this key lacks the {lacks} scope{plural} (it has: {', '.join(key.scopes)})"
         )
     wait = state.limiter.acquire(key.id)
     if wait > 0:
@@ -68,11 +71,13 @@ def authorise(state: AppState, token: str | None, scope: str) -> ApiKey:
     return key
 
 
-def require(scope: str) -> Callable[..., ApiKey]:
-    def dependency(state: StateDep, token: Annotated[str | None, Security(_key_header)]) -> ApiKey:
-        return authorise(state, token, scope)
+def require(*scopes: str) -> Callable[..., ApiKey]:
+    """A dependency: the request's key, which must carry all of ``scopes``."""
 
-    dependency.__name__ = f"require_{scope}"
+    def dependency(state: StateDep, token: Annotated[str | None, Security(_key_header)]) -> ApiKey:
+        return authorise(state, token, *scopes)
+
+    dependency.__name__ = f"require_{'_'.join(scopes)}"
     return dependency
 
 
@@ -80,3 +85,5 @@ SearchKey = Annotated[ApiKey, Depends(require("search"))]
 IngestKey = Annotated[ApiKey, Depends(require("ingest"))]
 JobsKey = Annotated[ApiKey, Depends(require("jobs"))]
 AdminKey = Annotated[ApiKey, Depends(require("admin"))]
+SearchJobsKey = Annotated[ApiKey, Depends(require("search", "jobs"))]
+"""Routes that search and submit a job in one request (``POST /v1/search/variants``)."""

@@ -85,6 +85,13 @@ class InvalidRequestError(ServiceError):
     status = 422
 
 
+class TooFewExamplesError(ServiceError):
+    """A “more like this” search whose results hold fewer than two clips of one skeleton that
+    synthesis could train on (``POST /v1/search/variants``)."""
+
+    status = 422
+
+
 class RateLimitedError(ServiceError):
     status = 429
 

@@ -45,6 +45,7 @@ EXPECTED_STATUS = {
     "PayloadTooLarge": 413,
     "RateLimited": 429,
     "Service": 400,
+    "TooFewExamples": 422,
     "Unauthorised": 401,
     "UnsupportedMediaType": 415,
     "CorrectionModel": 422,

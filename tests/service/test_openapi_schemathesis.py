@@ -15,7 +15,9 @@ from pathlib import Path
 
 import pytest
 
+from indexer.library_index import add_to_index
 from tests.support.servers import make_settings, serving, start_server, stop_server, wait_for_jobs
+from worker.synthesis.sample_set import write_sample_set
 
 # Every check but two, each left out for a reason the schema cannot carry:
 # - positive_data_acceptance: a schema-valid body can still be no motion (random bytes named
@@ -57,6 +59,10 @@ def test_schemathesis_finds_no_server_error_and_no_schema_mismatch(
         ]
         states = [job["status"] for job in wait_for_jobs(client, finished)]
         assert states == ["succeeded", "succeeded"], states
+    # Six walks of one performer (as `make demo` adds), so that `POST /v1/search/variants`
+    # finds two clips of one skeleton and answers 202 too, not only 422 `TooFewExamples`.
+    walks = write_sample_set(tmp_path / "walks", label="walk", n=6, seed=7)
+    add_to_index(walks, tmp_path / "index", tags=["one-performer"], progress=False)
     settings = make_settings(tmp_path, tmp_path / "index", max_upload_bytes=MAX_UPLOAD_BYTES)
     server = start_server(settings, sample_library[0])
     try:

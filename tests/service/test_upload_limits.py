@@ -36,14 +36,20 @@ def stored(server: LiveServer) -> list[Path]:
 
 
 @pytest.mark.parametrize(
-    ("path", "scope"), [("/v1/search", "search"), ("/v1/clips", "ingest"), ("/v1/uploads", "jobs")]
+    ("path", "scope"),
+    [
+        ("/v1/search", "search"),
+        ("/v1/search/variants", "all"),
+        ("/v1/clips", "ingest"),
+        ("/v1/uploads", "jobs"),
+    ],
 )
 def test_a_clip_over_the_frame_limit_is_413_everywhere(
     limited: LiveServer, path: str, scope: str
 ) -> None:
     data = longer(limited.library / "walk_00.bvh", MAX_FRAMES + 100).encode()
     before = stored(limited)
-    part = "file" if path == "/v1/search" else "files"
+    part = "file" if path.startswith("/v1/search") else "files"
     with limited.client(scope) as client:
         response = client.post(path, files={part: ("long.bvh", data)})
     assert response.status_code == 413, response.text

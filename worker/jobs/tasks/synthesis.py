@@ -22,8 +22,10 @@ from worker.jobs.tasks.uploads import check_upload_path, resolve_upload
 class SynthesisParameters(BaseModel):
     """``synthesis``: variants learnt from two or more example clips (library ids, uploads)."""
 
+    # strict: JSON's false is no clip id nor variant count (schemathesis sent clip_ids [false])
     model_config = ConfigDict(
         extra="forbid",
+        strict=True,
         json_schema_extra={
             "examples": [{"clip_ids": [3, 4, 5, 6], "variants": 5, "seconds": 5.0, "seed": 0}]
         },
