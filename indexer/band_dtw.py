@@ -14,8 +14,10 @@ A query may carry a weight per frame and dimension (its reliability, see
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, Literal
 
 import numba
 import numpy as np
@@ -93,8 +95,19 @@ def _band_dtw_many(
     squared: bool,
     weights: FloatArray,
     basis: FloatArray,
+    sub_min: int,
+    sub_len: int,
+    sub_hop: int,
+    sub_mean: int,
+    sub_most: int,
 ) -> FloatArray:  # pragma: no cover - jitted
-    """Row r: DTW against sequence ``rows[r]``, extended by ``seq @ basis`` if it has columns."""
+    """Row r: DTW against sequence ``rows[r]``, extended by ``seq @ basis`` if it has columns.
+
+    A sequence of more than ``sub_min`` frames (``sub_min > 0``) is compared by its stretches
+    of ``sub_len`` frames, starting every ``sub_hop`` frames (and at its end; at most
+    ``sub_most`` of them when that is above 1): the best one's distance, or with ``sub_mean``
+    their mean.
+    """
     out = np.empty(rows.shape[0])
     dims = basis.shape[0]
     extend = basis.shape[1] > 0
@@ -103,10 +116,59 @@ def _band_dtw_many(
         start, end = offsets[c], offsets[c + 1]
         seq = flat[start:end].reshape(((end - start) // dims, dims))
         if extend:
-            out[r] = _band_dtw(query, _extend(seq, basis), window, squared, weights)
+            seq64 = _extend(seq, basis)
+            out[r] = _best_stretch(
+                query,
+                seq64,
+                window,
+                squared,
+                weights,
+                sub_min,
+                sub_len,
+                sub_hop,
+                sub_mean,
+                sub_most,
+            )
         else:
-            out[r] = _band_dtw(query, seq, window, squared, weights)
+            out[r] = _best_stretch(
+                query, seq, window, squared, weights, sub_min, sub_len, sub_hop, sub_mean, sub_most
+            )
     return out
+
+
+@numba.njit(cache=True, nogil=True, fastmath=True)
+def _best_stretch(
+    query: FloatArray,
+    seq: AnyFloats,
+    window: int,
+    squared: bool,
+    weights: FloatArray,
+    sub_min: int,
+    sub_len: int,
+    sub_hop: int,
+    sub_mean: int,
+    sub_most: int,
+) -> float:  # pragma: no cover - jitted
+    """DTW against ``seq`` whole, or against its best stretch (see :func:`_band_dtw_many`)."""
+    m = seq.shape[0]
+    if sub_min <= 0 or m <= sub_min or sub_len >= m:
+        return _band_dtw(query, seq, window, squared, weights)
+    best = _INF
+    total = 0.0
+    count = 0
+    last = m - sub_len
+    if sub_most > 1:
+        sub_hop = max(sub_hop, -(-last // (sub_most - 1)))
+    s = 0
+    while True:
+        d = _band_dtw(query, seq[s : s + sub_len], window, squared, weights)
+        best = min(best, d)
+        total += d
+        count += 1
+        if s == last:
+            break
+        s = min(s + sub_hop, last)
+    return best if sub_mean == 0 else total / count
 
 
 _UNWEIGHTED = np.empty((0, 0))
@@ -162,6 +224,45 @@ def band_dtw(
     )
 
 
+@dataclass(frozen=True)
+class Subsequence:
+    """Compare a library sequence much longer than the query by its best stretch.
+
+    A long take holds the query's motion somewhere inside it, among other things (a walk of
+    15 s against a walk of 4 s): stretched whole onto the query, its gait would run at several
+    times the query's cadence. A sequence longer than ``ratio`` × the query is instead
+    compared with every stretch of ``scale`` × the query's length starting ``hop`` frames
+    apart (and the last one, ending at its end), and its distance is the best stretch's.
+
+    Attributes
+    ----------
+    ratio : float
+        Sequences up to this many times the query's length are compared whole.
+    scale : float
+        Stretch length over the query's length.
+    hop : int
+        Frames between the starts of consecutive stretches.
+    reduce : {"min", "mean"}
+        The distance is the best stretch's, or the stretches' mean.
+    most : int
+        At most this many stretches per sequence (the hop widens, evenly); 0: no limit.
+    """
+
+    ratio: float = 1.5
+    scale: float = 1.0
+    hop: int = 8
+    reduce: Literal["min", "mean"] = "min"
+    most: int = 0
+
+    def frames(self, query_len: int) -> tuple[int, int, int]:
+        """(longest sequence compared whole, stretch length, hop) for a query of this length."""
+        return (
+            math.floor(self.ratio * query_len),
+            max(2, round(self.scale * query_len)),
+            max(1, self.hop),
+        )
+
+
 class SequenceStore:
     """Variable-length sequences packed in one array, for banded DTW against many at once.
 
@@ -199,15 +300,17 @@ class SequenceStore:
         *,
         squared: bool = False,
         weights: AnyFloats | None = None,
+        subsequence: Subsequence | None = None,
     ) -> FloatArray:
         """Banded DTW from ``query`` (n, d) to the sequences ``rows`` (all when None).
 
         ``weights`` (n, d), optional: the query's step-cost weights (see the module docstring).
+        ``subsequence``: compare long sequences by their best stretch (:class:`Subsequence`).
         """
         q = np.ascontiguousarray(query, dtype=np.float64)
         if q.ndim != 2 or q.shape[1] != self.dims or q.shape[0] == 0:
             raise ValueError(f"query must be (frames, {self.dims}), got {q.shape}")
-        return self._run(q, rows, window, squared, weights, np.empty((self.dims, 0)))
+        return self._run(q, rows, window, squared, weights, np.empty((self.dims, 0)), subsequence)
 
     def distances_extended(
         self,
@@ -218,6 +321,7 @@ class SequenceStore:
         squared: bool,
         weights: AnyFloats,
         basis: AnyFloats,
+        subsequence: Subsequence | None = None,
     ) -> FloatArray:
         """Weighted banded DTW against the sequences ``rows``, each extended by ``seq @ basis``.
 
@@ -235,7 +339,7 @@ class SequenceStore:
                 f"basis must be ({self.dims}, u) and the query (frames, {self.dims} + u), "
                 f"got {b.shape} and {q.shape}"
             )
-        return self._run(q, rows, window, squared, weights, b)
+        return self._run(q, rows, window, squared, weights, b, subsequence)
 
     def _run(
         self,
@@ -245,8 +349,14 @@ class SequenceStore:
         squared: bool,
         weights: AnyFloats | None,
         basis: FloatArray,
+        subsequence: Subsequence | None,
     ) -> FloatArray:
         """The kernel call both public methods share, on a checked query."""
+        sub_min, sub_len, sub_hop = (
+            subsequence.frames(q.shape[0]) if subsequence is not None else (0, 0, 1)
+        )
+        sub_mean = int(subsequence is not None and subsequence.reduce == "mean")
+        sub_most = subsequence.most if subsequence is not None else 0
         if rows is None:
             rows = np.arange(len(self), dtype=np.int64)
         out: FloatArray = _band_dtw_many(
@@ -258,5 +368,10 @@ class SequenceStore:
             squared,
             _query_weights(weights, q.shape),
             basis,
+            sub_min,
+            sub_len,
+            sub_hop,
+            sub_mean,
+            sub_most,
         )
         return out

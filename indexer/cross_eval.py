@@ -10,7 +10,8 @@ precision of the full ranking, ties handled as in :mod:`indexer.evaluation`); op
 share of top-1 results inside a group of library classes ("top-1 is a locomotion class").
 
 The baseline runs on the same pairs in the same process: unconstrained, length-normalised DTW on
-the per-frame features (``SequenceEncoder().features``, resampled to the index's rate), the
+the fixed frame vectors of the baseline (:data:`indexer.features.BASELINE_FEATURES`, resampled
+to the index's rate), the
 library clips re-read from their source files, as in ``mocap eval retrieval``.
 """
 
@@ -31,10 +32,11 @@ from matplotlib.figure import Figure
 from indexer.dtw import dtw_distances
 from indexer.errors import LibraryError, QueryTooShortError
 from indexer.evaluation import rank_query
+from indexer.features import BASELINE_FEATURES
 from indexer.library import LabelledLibrary
 from indexer.library_index import LibraryIndex, load_clip
 from indexer.methods import DEFAULT_METHOD, Method
-from indexer.sequences import SequenceEncoder, resample
+from indexer.sequences import resample
 from mocap_common.progress import progress_bar
 from motion.clip import FloatArray
 from motion.errors import MotionError
@@ -170,8 +172,7 @@ def summarise(scores: Sequence[QueryScore], groups: Mapping[str, frozenset[str]]
 
 
 def _dtw_sequences(motions: Sequence[Any], fps: float) -> list[FloatArray]:
-    features = SequenceEncoder().features
-    return [resample(features(m), m.fps, fps) for m in motions]
+    return [resample(BASELINE_FEATURES(m), m.fps, fps) for m in motions]
 
 
 @dataclass(frozen=True)

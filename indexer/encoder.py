@@ -8,7 +8,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from indexer.features import FrameFeatures
+from indexer.features import LEGACY_VELOCITY, FrameFeatures, VelocityFrame
 from indexer.ksvd import KSVD
 from indexer.pyramid import Descriptor, Normalisation, encoded_frames, key_space, pyramid_descriptor
 from mocap_common.estimator import Estimator
@@ -16,7 +16,9 @@ from mocap_common.model_io import load_bundle, save_bundle
 from mocap_common.progress import progress_bar
 from motion.normalise import NormalisedMotion
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+"""2 added the heading-frame, smoothed, saturating root velocity (``velocity_frame`` …);
+version 1 bundles still load, with the linear clip-frame velocity they were built with."""
 SigmaUnit = Literal["frames", "seconds"]
 FloatArray = NDArray[np.float64]
 
@@ -40,8 +42,8 @@ class PyramidEncoder(Estimator):
     normalisation : {"none", "level", "cube"}
     root_velocity : bool
         Append the root's velocity to the per-frame vector (clip-mode normalisation).
-    velocity_seconds : float
-        Weight of the root velocity (cm/s × seconds).
+    velocity_seconds, velocity_frame, velocity_smooth_s, velocity_cap_cm, velocity_saturation_cm_s
+        The root-velocity feature: see :class:`indexer.features.FrameFeatures`.
     n_iter, max_frames, random_state : int
         K-SVD settings.
     progress : bool
@@ -64,6 +66,10 @@ class PyramidEncoder(Estimator):
         normalisation: Normalisation = "level",
         root_velocity: bool = True,
         velocity_seconds: float = 0.1,
+        velocity_frame: VelocityFrame = "travel",
+        velocity_smooth_s: float = 0.25,
+        velocity_cap_cm: float | None = 80.0,
+        velocity_saturation_cm_s: float = 30.0,
         n_iter: int = 10,
         max_frames: int = 20_000,
         random_state: int = 0,
@@ -77,6 +83,10 @@ class PyramidEncoder(Estimator):
         self.normalisation = normalisation
         self.root_velocity = root_velocity
         self.velocity_seconds = velocity_seconds
+        self.velocity_frame = velocity_frame
+        self.velocity_smooth_s = velocity_smooth_s
+        self.velocity_cap_cm = velocity_cap_cm
+        self.velocity_saturation_cm_s = velocity_saturation_cm_s
         self.n_iter = n_iter
         self.max_frames = max_frames
         self.random_state = random_state
@@ -84,9 +94,7 @@ class PyramidEncoder(Estimator):
 
     @property
     def features(self) -> FrameFeatures:
-        return FrameFeatures(
-            root_velocity=self.root_velocity, velocity_seconds=self.velocity_seconds
-        )
+        return FrameFeatures.from_params(self.get_params())
 
     @property
     def n_columns(self) -> int:
@@ -153,8 +161,12 @@ class PyramidEncoder(Estimator):
 
     @classmethod
     def load(cls, path: str | Path) -> PyramidEncoder:
-        """Read a bundle written by :meth:`save`; refuses other formats and versions."""
-        meta, arrays = load_bundle(path, fmt="pyramid-encoder", version=FORMAT_VERSION)
+        """Read a bundle written by :meth:`save`, or a version 1 one; refuses other versions."""
+        try:
+            meta, arrays = load_bundle(path, fmt="pyramid-encoder", version=FORMAT_VERSION)
+        except ValueError:
+            meta, arrays = load_bundle(path, fmt="pyramid-encoder", version=1)
+            meta["params"] = {**LEGACY_VELOCITY, **meta["params"]}
         encoder = cls(**meta["params"])
         encoder.dictionary_ = KSVD.from_state(meta["dictionary"], arrays)
         return encoder

@@ -19,13 +19,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import faiss
 import numpy as np
 from numpy.typing import NDArray
 
-from indexer.band_dtw import SequenceStore
+from indexer.band_dtw import SequenceStore, Subsequence
 from indexer.encoder import PyramidEncoder
 from indexer.methods import DEFAULT_METHOD, METHODS, Method
 from indexer.pyramid import Descriptor, DescriptorMatrix
@@ -39,13 +39,19 @@ IntArray = NDArray[np.int64]
 _GATED = 1e6  # added to distances of clips whose durations differ by more than the gate
 
 
-def gate_penalty(query_len: int, lengths: NDArray[Any], ratio: float | None) -> FloatArray:
-    """``_GATED`` for candidates whose length differs from the query's by more than ``ratio``."""
+def gate_penalty(
+    query_len: int, lengths: NDArray[Any], ratio: float | None, *, longer_ok: bool = False
+) -> FloatArray:
+    """``_GATED`` for candidates whose length differs from the query's by more than ``ratio``
+    (with ``longer_ok``, only for those shorter: longer ones are matched by a stretch)."""
     if ratio is None:
         return np.zeros(len(lengths))
     lengths = np.asarray(lengths, dtype=np.float64)
     r = np.maximum(lengths, query_len) / np.maximum(np.minimum(lengths, query_len), 1.0)
-    out: FloatArray = np.where(r > ratio, _GATED, 0.0)
+    gated = r > ratio
+    if longer_ok:
+        gated &= lengths < query_len
+    out: FloatArray = np.where(gated, _GATED, 0.0)
     return out
 
 
@@ -82,6 +88,18 @@ class RankingParams:
         returns the exact ranking there (566 short Kinect clips: ≈ 12 ms a query).
     squared : bool
         Squared Euclidean step costs in the DTW (see :func:`indexer.band_dtw.band_dtw`).
+    subsequence_ratio : float or None
+        Clips more than this many times longer than the query are compared by their best
+        stretch of the query's length (:class:`indexer.band_dtw.Subsequence`) and not gated
+        for their length; None compares every clip whole (bundles written before this
+        parameter existed load with None).
+    subsequence_hop_s : float
+        Seconds between the starts of the stretches.
+    subsequence_reduce : {"min", "mean"}
+        A long clip's distance: its stretches' mean, or the best stretch's.
+    subsequence_most : int
+        At most this many stretches per clip (the hop widens for longer clips): the mean
+        needs no more, and the re-ranking's cost stays within a few whole comparisons.
     """
 
     window_s: float = 0.8
@@ -90,6 +108,26 @@ class RankingParams:
     candidate_fraction: float = 0.01
     exact_up_to: int = 1000
     squared: bool = True
+    subsequence_ratio: float | None = 2.0
+    subsequence_hop_s: float = 0.5
+    subsequence_reduce: Literal["min", "mean"] = "mean"
+    subsequence_most: int = 4
+
+    def subsequence(self, fps: float) -> Subsequence | None:
+        """The stretch matching of sequences at ``fps``, or None when it is off."""
+        if self.subsequence_ratio is None:
+            return None
+        if self.subsequence_reduce not in ("min", "mean") or not self.subsequence_ratio >= 1.0:
+            raise ValueError(
+                f"subsequence_ratio {self.subsequence_ratio!r} (≥ 1, or null) and "
+                f"subsequence_reduce {self.subsequence_reduce!r} ('min' or 'mean')"
+            )
+        return Subsequence(
+            ratio=self.subsequence_ratio,
+            hop=max(1, round(self.subsequence_hop_s * fps)),
+            reduce=self.subsequence_reduce,
+            most=self.subsequence_most,
+        )
 
     def window_frames(self, fps: float) -> int:
         """The band half-width in frames of sequences at ``fps``."""
@@ -111,12 +149,18 @@ class RankingParams:
         """
         lengths = np.diff(store.offsets) // store.dims
         window = self.window_frames(fps)
+        sub = self.subsequence(fps)
         if reliability is None:
-            d = store.distances(query, rows, window, squared=self.squared)
+            d = store.distances(query, rows, window, squared=self.squared, subsequence=sub)
         else:
-            d = reliability.distances(store, query, rows, window, squared=self.squared)
+            d = reliability.distances(
+                store, query, rows, window, squared=self.squared, subsequence=sub
+            )
         return d + gate_penalty(
-            query.shape[0], lengths if rows is None else lengths[rows], self.max_duration_ratio
+            query.shape[0],
+            lengths if rows is None else lengths[rows],
+            self.max_duration_ratio,
+            longer_ok=sub is not None,
         )
 
     def candidate_count(self, library_size: int) -> int:

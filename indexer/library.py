@@ -176,7 +176,12 @@ def _find_table(src: Path, labels_csv: Path | None) -> tuple[Path, Path | None]:
 
 
 def _read(
-    entries: list[_Entry], mode: Mode, progress: bool, skip: bool, level: bool | None = None
+    entries: list[_Entry],
+    mode: Mode,
+    progress: bool,
+    skip: bool,
+    level: bool | None = None,
+    retime: bool = True,
 ) -> tuple[list[NormalisedMotion | None], list[tuple[Path, str]]]:
     """Each entry's normalised motion (``None`` where it was skipped), and the skipped files."""
     motions: list[NormalisedMotion | None] = []
@@ -187,7 +192,7 @@ def _read(
     )
     for entry in bar:
         try:
-            motions.append(read_normalised(entry.path, mode=mode, level=level))
+            motions.append(read_normalised(entry.path, mode=mode, level=level, retime=retime))
         except MotionError as exc:
             if not skip:
                 exc.add_note(f"while loading {entry.path} into a labelled library")
@@ -208,6 +213,7 @@ def load_labelled(
     progress: bool = True,
     skip_unreadable: bool = False,
     level: bool | None = None,
+    retime: bool = True,
 ) -> LabelledLibrary:
     """Read and normalise every clip of a labelled library.
 
@@ -234,6 +240,8 @@ def load_labelled(
         Leave out (and list in ``skipped``) files that raise a domain error, instead of raising.
     level : bool, optional
         Level tilted cameras (:func:`motion.normalise.normalise`; None: the source's default).
+    retime : bool
+        Put rows with uneven timestamps on an even clock (:func:`motion.retime.on_uniform_clock`).
 
     Returns
     -------
@@ -260,7 +268,7 @@ def load_labelled(
         raise LibraryError(f"no clip left after the filters {shown}", file=table or folder)
     labels = [_value(e, label_column) for e in entries]
     groups = [_value(e, group_column) for e in entries] if group_column else None
-    motions, skipped = _read(entries, mode, progress, skip_unreadable, level)
+    motions, skipped = _read(entries, mode, progress, skip_unreadable, level, retime)
     keep = [k for k, m in enumerate(motions) if m is not None]
     return LabelledLibrary(
         paths=[entries[k].path for k in keep],

@@ -279,7 +279,11 @@ class LibraryIndex:
     def __init__(self, index_dir: Path) -> None:
         self.bundle = IndexBundle.open(index_dir)
         self.model = _load_model(self.bundle)
-        ranking = dict(self.bundle.method.get("ranking", {}))
+        # A bundle written before stretch matching existed keeps ranking whole clips.
+        ranking: dict[str, Any] = {
+            "subsequence_ratio": None,
+            **self.bundle.method.get("ranking", {}),
+        }
         self.params = RankingParams(**ranking)
         self._stpm: DescriptorMatrix | None = None
         self._bags: NDArray[np.float64] | None = None

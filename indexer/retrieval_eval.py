@@ -11,7 +11,7 @@ from __future__ import annotations
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -26,6 +26,7 @@ from indexer.evaluation import (
     write_confusion_png,
     write_pr_png,
 )
+from indexer.features import BASELINE_FEATURES, FrameFeatures, VelocityFrame
 from indexer.library import LabelledLibrary
 from indexer.methods import DEFAULT_METHOD, Method
 from indexer.pyramid import Normalisation
@@ -70,10 +71,23 @@ class EvalSettings:
     exact_up_to: int = 1000
     window_s: float = 0.8
     max_duration_ratio: float | None = 3.0
+    subsequence_ratio: float | None = 2.0
+    subsequence_reduce: Literal["min", "mean"] = "mean"
+    subsequence_most: int = 4
     squared: bool = True
     weigh_reliability: bool = True
+    velocity_frame: VelocityFrame = "travel"
+    velocity_smooth_s: float = 0.25
+    velocity_cap_cm: float | None = 80.0
+    velocity_saturation_cm_s: float = 30.0
+    joint_velocity_s: float = 0.0
     baselines: bool = True
     seed: int = 0
+
+    @property
+    def features(self) -> FrameFeatures:
+        """The per-frame features of both encoders (their root-velocity settings)."""
+        return FrameFeatures.from_params(asdict(self))
 
     @property
     def needs_pyramid(self) -> bool:
@@ -88,7 +102,7 @@ def _summary(report: RetrievalReport) -> dict[str, Any]:
 def _dtw_baseline(
     library: LabelledLibrary, groups: list[str] | None, fps: float, progress: bool
 ) -> RetrievalReport:
-    features = SequenceEncoder().features
+    features = BASELINE_FEATURES
     seqs = [resample(features(m), m.fps, fps) for m in library.motions]
     bar = progress_bar(range(len(seqs)), "DTW baseline", enabled=progress)
     it = iter(bar)
@@ -125,8 +139,15 @@ def run_retrieval_eval(
         raise ValueError("cross-group evaluation needs a group column")
     groups = library.groups if cross_group else None
     start = time.perf_counter()
+    velocity = settings.features
     sequences = SequenceEncoder(
-        n_components=settings.n_components, weigh_reliability=settings.weigh_reliability
+        n_components=settings.n_components,
+        weigh_reliability=settings.weigh_reliability,
+        velocity_frame=velocity.velocity_frame,
+        velocity_smooth_s=velocity.velocity_smooth_s,
+        velocity_cap_cm=velocity.velocity_cap_cm,
+        velocity_saturation_cm_s=velocity.velocity_saturation_cm_s,
+        joint_velocity_s=velocity.joint_velocity_s,
     )
     pyramid = (
         PyramidEncoder(
@@ -140,6 +161,10 @@ def run_retrieval_eval(
             max_frames=settings.ksvd_frames,
             random_state=settings.seed,
             progress=progress,
+            velocity_frame=velocity.velocity_frame,
+            velocity_smooth_s=velocity.velocity_smooth_s,
+            velocity_cap_cm=velocity.velocity_cap_cm,
+            velocity_saturation_cm_s=velocity.velocity_saturation_cm_s,
         )
         if settings.needs_pyramid
         else None
@@ -154,6 +179,9 @@ def run_retrieval_eval(
         params=RankingParams(
             window_s=settings.window_s,
             max_duration_ratio=settings.max_duration_ratio,
+            subsequence_ratio=settings.subsequence_ratio,
+            subsequence_reduce=settings.subsequence_reduce,
+            subsequence_most=settings.subsequence_most,
             candidates=settings.candidates,
             exact_up_to=settings.exact_up_to,
             squared=settings.squared,

@@ -15,14 +15,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from indexer.features import FrameFeatures
+from indexer.features import LEGACY_VELOCITY, FrameFeatures, VelocityFrame
 from indexer.weighted_steps import QueryReliability
 from mocap_common.estimator import Estimator
 from mocap_common.model_io import load_bundle, save_bundle
 from motion.normalise import NormalisedMotion
 
-FORMAT_VERSION = 2
-"""2 added ``weigh_reliability``; version 1 bundles still load, with it off (as they ranked)."""
+FORMAT_VERSION = 3
+"""2 added ``weigh_reliability``, 3 the heading-frame, smoothed, saturating root velocity
+(``velocity_frame`` …); older bundles still load, ranking as they did (version 1 with
+reliability weighting off, both with the linear clip-frame velocity)."""
 FloatArray = NDArray[np.float64]
 
 
@@ -55,7 +57,8 @@ class SequenceEncoder(Estimator):
         Instants T of the embedding.
     duration_weight : float
         Weight of log(duration / 1 s) in the embedding.
-    root_velocity, velocity_seconds
+    root_velocity, velocity_seconds, velocity_frame, velocity_smooth_s, velocity_cap_cm, \
+    velocity_saturation_cm_s
         See :class:`indexer.features.FrameFeatures`.
     weigh_reliability : bool
         Project a frame whose joints are not all measured (inferred, derived or interpolated:
@@ -79,6 +82,11 @@ class SequenceEncoder(Estimator):
         root_velocity: bool = True,
         velocity_seconds: float = 0.1,
         weigh_reliability: bool = True,
+        velocity_frame: VelocityFrame = "travel",
+        velocity_smooth_s: float = 0.25,
+        velocity_cap_cm: float | None = 80.0,
+        velocity_saturation_cm_s: float = 30.0,
+        joint_velocity_s: float = 0.0,
     ) -> None:
         self.n_components = n_components
         self.target_fps = target_fps
@@ -87,12 +95,15 @@ class SequenceEncoder(Estimator):
         self.root_velocity = root_velocity
         self.velocity_seconds = velocity_seconds
         self.weigh_reliability = weigh_reliability
+        self.velocity_frame = velocity_frame
+        self.velocity_smooth_s = velocity_smooth_s
+        self.velocity_cap_cm = velocity_cap_cm
+        self.velocity_saturation_cm_s = velocity_saturation_cm_s
+        self.joint_velocity_s = joint_velocity_s
 
     @property
     def features(self) -> FrameFeatures:
-        return FrameFeatures(
-            root_velocity=self.root_velocity, velocity_seconds=self.velocity_seconds
-        )
+        return FrameFeatures.from_params(self.get_params())
 
     @property
     def embedding_dim(self) -> int:
@@ -176,13 +187,17 @@ class SequenceEncoder(Estimator):
 
     @classmethod
     def load(cls, path: str | Path) -> SequenceEncoder:
-        """Read a bundle written by :meth:`save`, or a version 1 one; refuses other versions."""
+        """Read a bundle written by :meth:`save`, or an older one; refuses other versions."""
         try:
             meta, arrays = load_bundle(path, fmt="sequence-encoder", version=FORMAT_VERSION)
         except ValueError:
-            meta, arrays = load_bundle(path, fmt="sequence-encoder", version=1)
-            # An index built before reliability weighting keeps ranking its queries as it did.
-            meta["params"] = {**meta["params"], "weigh_reliability": False}
+            try:
+                meta, arrays = load_bundle(path, fmt="sequence-encoder", version=2)
+            except ValueError:
+                meta, arrays = load_bundle(path, fmt="sequence-encoder", version=1)
+                # An index built before reliability weighting keeps ranking its queries as it did.
+                meta["params"] = {**meta["params"], "weigh_reliability": False}
+            meta["params"] = {**LEGACY_VELOCITY, **meta["params"]}
         enc = cls(**meta["params"])
         enc.mean_ = np.asarray(arrays["mean"], dtype=np.float64)
         enc.components_ = np.asarray(arrays["components"], dtype=np.float64)

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from indexer.band_dtw import SequenceStore
+from indexer.band_dtw import SequenceStore, Subsequence
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -81,6 +81,7 @@ class QueryReliability:
         window: int,
         *,
         squared: bool,
+        subsequence: Subsequence | None = None,
     ) -> FloatArray:
         """Weighted banded DTW from ``query`` (n, k) to ``rows`` of ``store`` (all when None)."""
         return store.distances_extended(
@@ -90,4 +91,5 @@ class QueryReliability:
             squared=squared,
             weights=self.step_weights(store.dims),
             basis=self.basis,
+            subsequence=subsequence,
         )

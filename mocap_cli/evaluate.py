@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
+from collections.abc import Iterable
 from dataclasses import replace
 from pathlib import Path
 from typing import Annotated, Any, cast
@@ -30,6 +31,25 @@ LevelOption = Annotated[
         help="Level tilted cameras of the queries (default: Kinect input only, see "
         "docs/retrieval.md)",
         show_default=False,
+    ),
+]
+
+
+def _overrides(items: list[str] | None, known: Iterable[str]) -> dict[str, Any]:
+    """``--param NAME=VALUE`` pairs, typed (:func:`indexer.overrides.parse_overrides`)."""
+    from indexer.overrides import parse_overrides
+
+    try:
+        return parse_overrides(items or [], known)
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc), param_hint="--param") from exc
+
+
+RetimeOption = Annotated[
+    bool,
+    typer.Option(
+        "--retime/--no-retime",
+        help="Put Kinect rows with uneven timestamps on an even clock (docs/retrieval.md)",
     ),
 ]
 
@@ -70,16 +90,26 @@ def retrieval(
         bool, typer.Option(help="Leave out (and list) clips that cannot be read or normalised")
     ] = True,
     level: LevelOption = None,
+    retime: RetimeOption = True,
     weigh_reliability: Annotated[
         bool,
         typer.Option(
             help="Count inferred, derived and interpolated joints less (docs/retrieval.md)"
         ),
     ] = True,
+    param: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--param",
+            help="A feature or ranking parameter NAME=VALUE (repeatable), e.g. "
+            "velocity_cap_cm=null or subsequence_ratio=null (docs/retrieval.md)",
+        ),
+    ] = None,
 ) -> None:
     """Leave-one-out retrieval over a labelled library, with baselines, as JSON."""
     from indexer.library import load_labelled, parse_filters
     from indexer.methods import METHODS
+    from indexer.overrides import ABLATION_PARAMS
     from indexer.retrieval_eval import PRINTED_KEYS, EvalSettings, run_retrieval_eval
 
     if method not in METHODS:
@@ -102,6 +132,7 @@ def retrieval(
         baselines=baselines,
         weigh_reliability=weigh_reliability,
     )
+    settings = replace(settings, **_overrides(param, ABLATION_PARAMS))
     library = load_labelled(
         src,
         labels,
@@ -111,6 +142,7 @@ def retrieval(
         mode=cast(Mode, mode),
         skip_unreadable=skip_unreadable,
         level=level,
+        retime=retime,
     )
     result = run_retrieval_eval(
         library, settings=settings, cross_group=cross_group is not None, out_dir=out
@@ -152,6 +184,7 @@ def cross(
     ),
     baselines: Annotated[bool, typer.Option(help="Also run DTW on the same pairs")] = True,
     level: LevelOption = None,
+    retime: RetimeOption = True,
     out: Annotated[Path | None, typer.Option(help="Folder for cross.json and cross.png")] = None,
     as_json: FullJsonOption = False,
 ) -> None:
@@ -174,6 +207,7 @@ def cross(
         filters=parse_filters(filter_ or []),
         skip_unreadable=True,
         level=level,
+        retime=retime,
     )
     result = run_cross_eval(
         library,

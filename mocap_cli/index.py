@@ -66,12 +66,33 @@ def build(
     label_column: IndexLabelColumnOption = "label",
     tag: IndexTagsOption = None,
     verbose: VerboseOption = False,
+    param: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--param",
+            help="A model or ranking parameter NAME=VALUE (repeatable), e.g. "
+            "velocity_cap_cm=null (docs/retrieval.md)",
+        ),
+    ] = None,
 ) -> None:
     """Learn the models over the clips and write a new bundle (swapped in atomically)."""
     from indexer.library_index import build_index
+    from indexer.overrides import BUILD_PARAMS, build_models, parse_overrides
 
+    try:
+        sequences, pyramid, ranking = build_models(parse_overrides(param or [], BUILD_PARAMS))
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc), param_hint="--param") from exc
     files, others = _sources(sources)
-    report = build_index(files, index, labels=_labels(labels, label_column), tags=tag or [])
+    report = build_index(
+        files,
+        index,
+        labels=_labels(labels, label_column),
+        tags=tag or [],
+        sequences=sequences,
+        pyramid=pyramid,
+        params=ranking,
+    )
     _print({"index": str(index), **report.as_dict(), **_not_motion(others, verbose)})
 
 

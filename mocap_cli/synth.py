@@ -184,22 +184,13 @@ def eval_synthesis(
 def _parse_params(items: list[str]) -> dict[str, object]:
     """``NAME=VALUE`` pairs of :class:`MotionSynthesisModel` parameters, typed as JSON values
     (``true``, ``0.5``, ``3``) or kept as strings."""
+    from mocap_common.name_values import parse_name_values
     from worker.synthesis.model import MotionSynthesisModel
 
-    known = set(MotionSynthesisModel().get_params())
-    out: dict[str, object] = {}
-    for item in items:
-        name, sep, raw = item.partition("=")
-        if not sep or name not in known:
-            raise typer.BadParameter(
-                f"{item!r}: expected NAME=VALUE with NAME one of {', '.join(sorted(known))}",
-                param_hint="--param",
-            )
-        try:
-            out[name] = json.loads(raw)
-        except json.JSONDecodeError:
-            out[name] = raw
-    return out
+    try:
+        return parse_name_values(items, MotionSynthesisModel().get_params())
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc), param_hint="--param") from exc
 
 
 def bench_synthesis(

@@ -12,6 +12,7 @@ from motion.kinematics import forward_kinematics
 from motion.limits import DEFAULT_LIMITS, ReadLimits
 from motion.mapping import CommonMotion, MappingTable, map_to_common
 from motion.normalise import Mode, NormalisedMotion, normalise
+from motion.retime import on_uniform_clock
 
 
 def to_points(motion: BvhClip | PointMotion) -> PointMotion:
@@ -27,14 +28,19 @@ def read_common(
     table: MappingTable | str | None = None,
     limits: ReadLimits = DEFAULT_LIMITS,
     skeleton: Source | AsfSkeleton | None = None,
+    retime: bool = True,
 ) -> CommonMotion:
     """Read any supported file and map it onto the common skeleton.
+
+    Rows with uneven timestamps (a Kinect that dropped frames) are first put on an even clock
+    (:func:`motion.retime.on_uniform_clock`), unless ``retime`` is off.
 
     ``skeleton`` is the ASF file of an AMC motion (see :func:`motion.formats.read_motion`).
     """
     motion = read_motion(source, name=name, fmt=fmt, limits=limits, skeleton=skeleton)
     try:
-        return map_to_common(to_points(motion), table=table)
+        points = to_points(motion)
+        return map_to_common(on_uniform_clock(points) if retime else points, table=table)
     except SkeletonMappingError as exc:
         label = name or (source.name if isinstance(source, Path) else None)
         if label is None:
@@ -53,10 +59,14 @@ def read_normalised(
     limits: ReadLimits = DEFAULT_LIMITS,
     skeleton: Source | AsfSkeleton | None = None,
     level: bool | None = None,
+    retime: bool = True,
 ) -> NormalisedMotion:
     """Read, map and normalise in one step (see :func:`motion.normalise.normalise`).
 
-    ``level``: level a tilted camera (None: the default for the source, see ``normalise``).
+    ``level``: level a tilted camera (None: the default for the source, see ``normalise``);
+    ``retime``: put uneven rows on an even clock (:func:`read_common`).
     """
-    common = read_common(source, name=name, fmt=fmt, table=table, limits=limits, skeleton=skeleton)
+    common = read_common(
+        source, name=name, fmt=fmt, table=table, limits=limits, skeleton=skeleton, retime=retime
+    )
     return normalise(common, mode=mode, units=units, level=level)

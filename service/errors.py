@@ -203,9 +203,10 @@ def install_error_handlers(
         headers = exc.headers if isinstance(exc, ServiceError) else None
         if isinstance(exc, BundleLockedError):
             headers = {"Retry-After": "2"}
-        return _json(
-            status, kind, str(exc.detail if isinstance(exc, ServiceError) else exc), headers
-        )
+        detail = str(exc.detail if isinstance(exc, ServiceError) else exc)
+        if isinstance(exc, BundleError):
+            detail = exc.reason  # without the bundle's path on the server (docs/server.md)
+        return _json(status, kind, detail, headers)
 
     async def validation_error(request: Request, exc: Exception) -> JSONResponse:
         assert isinstance(exc, RequestValidationError)

@@ -20,6 +20,7 @@ from motion.limits import ReadLimits
 from motion.mapping import map_to_common
 from motion.normalise import NormalisedMotion, normalise
 from motion.pipeline import read_common
+from motion.retime import on_uniform_clock
 from schemas.api import ClipFilterIn
 from service.errors import BadRequestError, NotFoundError
 from service.json_body import loads_bounded
@@ -127,7 +128,8 @@ def motion_from_frames(
         if floor is not None:
             header[0]["floor"] = list(floor)
     motion: PointMotion = frames_from_records([*header, *records], name=name, limits=limits)
-    return normalise(map_to_common(motion), mode="clip")
+    # a live Kinect drops frames as a recorded one does: rows go onto an even clock first
+    return normalise(map_to_common(on_uniform_clock(motion)), mode="clip")
 
 
 def hits_out(hits: Sequence[Hit], *, roots: Sequence[Path] = ()) -> list[dict[str, Any]]:

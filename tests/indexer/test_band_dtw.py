@@ -7,7 +7,7 @@ import itertools
 import numpy as np
 import pytest
 
-from indexer.band_dtw import SequenceStore, band_dtw
+from indexer.band_dtw import SequenceStore, Subsequence, band_dtw
 
 
 def _full_dtw(a: np.ndarray, b: np.ndarray) -> float:
@@ -65,3 +65,48 @@ def test_bad_shapes_are_refused() -> None:
         band_dtw(np.zeros((0, 2)), np.zeros((3, 2)), 1)
     with pytest.raises(ValueError):
         SequenceStore([np.zeros((4, 2))]).distances(np.zeros((3, 5)), None, 1)
+
+
+def _stretches(a: np.ndarray, b: np.ndarray, sub: Subsequence, window: int) -> list[float]:
+    """Brute force: DTW against every stretch the kernel compares."""
+    _, length, hop = sub.frames(len(a))
+    starts = list(range(0, len(b) - length + 1, hop))
+    if starts[-1] != len(b) - length:
+        starts.append(len(b) - length)
+    return [band_dtw(a, b[s : s + length], window) for s in starts]
+
+
+@pytest.mark.parametrize("reduce", ["min", "mean"])
+def test_a_long_sequence_is_compared_by_its_stretches(reduce: str) -> None:
+    rng = np.random.default_rng(7)
+    a, long, short = rng.normal(size=(12, 3)), rng.normal(size=(50, 3)), rng.normal(size=(15, 3))
+    sub = Subsequence(ratio=1.5, hop=5, reduce=reduce)  # type: ignore[arg-type]
+    store = SequenceStore([long, short])
+    d = store.distances(a, None, 2, subsequence=sub)
+    values = _stretches(a, long, sub, 2)
+    assert d[0] == pytest.approx(min(values) if reduce == "min" else np.mean(values))
+    assert d[1] == pytest.approx(band_dtw(a, short, 2))  # 15 ≤ 1.5 × 12 frames: whole
+    np.testing.assert_allclose(
+        store.distances(a, None, 2), [band_dtw(a, long, 2), band_dtw(a, short, 2)]
+    )
+
+
+def test_a_query_inside_a_long_take_is_found_there() -> None:
+    rng = np.random.default_rng(3)
+    take = rng.normal(size=(80, 4))
+    query = take[40:56].copy()
+    store = SequenceStore([take])
+    found = store.distances(query, None, 2, subsequence=Subsequence(ratio=1.5, hop=8))[0]
+    assert found == pytest.approx(0.0, abs=1e-12)
+    assert store.distances(query, None, 2)[0] > 0.5  # stretched whole, it matches nothing
+
+
+def test_at_most_so_many_stretches_are_compared() -> None:
+    rng = np.random.default_rng(11)
+    a, long = rng.normal(size=(10, 3)), rng.normal(size=(100, 3))
+    sub = Subsequence(ratio=1.5, hop=2, reduce="mean", most=3)
+    # 90 frames of starts, 3 stretches: the hop widens to 45 (starts 0, 45, 90)
+    expected = np.mean([band_dtw(a, long[s : s + 10], 2) for s in (0, 45, 90)])
+    assert SequenceStore([long]).distances(a, None, 2, subsequence=sub)[0] == pytest.approx(
+        expected
+    )

@@ -22,6 +22,10 @@ PARAMS = {
     "normalisation": "cube",
     "root_velocity": False,
     "velocity_seconds": 0.2,
+    "velocity_frame": "heading",
+    "velocity_smooth_s": 0.1,
+    "velocity_cap_cm": 20.0,
+    "velocity_saturation_cm_s": 50.0,
     "n_iter": 2,
     "max_frames": 500,
     "random_state": 4,
@@ -50,4 +54,20 @@ def test_the_bundle_header_holds_the_parameters(motions: list, tmp_path: Path) -
         assert json.loads(str(data["meta"]))["params"] == PARAMS
     again = PyramidEncoder.load(path)
     assert again.get_params() == PARAMS
+    np.testing.assert_array_equal(again.bag_of_codes(motions[0]), encoder.bag_of_codes(motions[0]))
+
+
+def test_a_version_1_bundle_keeps_the_linear_velocity(motions: list, tmp_path: Path) -> None:
+    legacy = {"velocity_frame": "clip", "velocity_smooth_s": 0.0, "velocity_cap_cm": None}
+    encoder = PyramidEncoder(n_atoms=8, n_iter=2, **legacy).fit(motions)  # type: ignore[arg-type]
+    path = encoder.save(tmp_path / "pyramid.npz")
+    with np.load(path) as data:
+        arrays = dict(data)
+    meta = json.loads(str(arrays.pop("meta")))
+    for name in (*legacy, "velocity_saturation_cm_s"):
+        del meta["params"][name]
+    meta["version"] = 1  # the bundles written before the velocity parameters
+    np.savez(path, meta=json.dumps(meta), **arrays)
+    again = PyramidEncoder.load(path)
+    assert again.velocity_frame == "clip" and again.velocity_cap_cm is None
     np.testing.assert_array_equal(again.bag_of_codes(motions[0]), encoder.bag_of_codes(motions[0]))

@@ -64,12 +64,27 @@ def test_candidates_come_first_in_dtw_order_then_the_rest(library: tuple) -> Non
 def test_the_duration_gate_sends_very_different_lengths_last(library: tuple) -> None:
     codes, _, _ = library
     lengths = np.array([c.sequence.shape[0] for c in codes])
-    ranker = Ranker(codes, target_fps=15.0, params=RankingParams(max_duration_ratio=1.2))
+    whole = RankingParams(max_duration_ratio=1.2, subsequence_ratio=None)
+    ranker = Ranker(codes, target_fps=15.0, params=whole)
     q = int(np.argmin(lengths))
     d = ranker.distances(codes[q], "band-dtw")
     far = np.maximum(lengths, lengths[q]) / np.minimum(lengths, lengths[q]) > 1.2
-    if far.any() and (~far).any():
-        assert d[far].min() > d[~far].max()
+    assert far.any() and (~far).any()
+    assert d[far].min() > d[~far].max()
+
+
+def test_with_stretch_matching_only_shorter_clips_are_gated(library: tuple) -> None:
+    codes, _, _ = library
+    lengths = np.array([c.sequence.shape[0] for c in codes])
+    params = RankingParams(max_duration_ratio=1.2, subsequence_ratio=1.2)
+    ranker = Ranker(codes, target_fps=15.0, params=params)
+    q = int(np.argmax(lengths))
+    d = ranker.distances(codes[q], "band-dtw")
+    shorter = lengths * 1.2 < lengths[q]
+    assert shorter.any() and (~shorter).any()
+    assert d[shorter].min() > d[~shorter].max()
+    q = int(np.argmin(lengths))
+    assert ranker.distances(codes[q], "band-dtw").max() < 1e5  # nobody gated: all longer
 
 
 def test_unknown_method_and_missing_stpm_are_errors(library: tuple) -> None:

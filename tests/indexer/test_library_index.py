@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -85,6 +86,22 @@ def test_a_damaged_bundle_is_refused(built: tuple[Path, Path], tmp_path: Path) -
     target.write_bytes(bytes(data))
     with pytest.raises(CorruptBundleError):
         LibraryIndex(copy)
+
+
+def test_a_bundle_from_before_stretch_matching_ranks_whole_clips(
+    built: tuple[Path, Path], tmp_path: Path
+) -> None:
+    _, index = built
+    with LibraryIndex(index) as library:
+        assert library.params.subsequence_ratio == 2.0
+    copy = tmp_path / "index"
+    copy_bundle(index, copy)
+    manifest = json.loads((copy / "manifest.json").read_text())
+    for name in ("subsequence_ratio", "subsequence_hop_s", "subsequence_reduce"):
+        del manifest["method"]["ranking"][name]
+    (copy / "manifest.json").write_text(json.dumps(manifest))
+    with LibraryIndex(copy) as library:
+        assert library.params.subsequence_ratio is None
 
 
 def test_a_one_frame_query_is_a_typed_error(built: tuple[Path, Path]) -> None:

@@ -109,7 +109,26 @@ def test_an_index_built_before_reliability_weighting_keeps_its_ranking(
     meta["version"] = 1  # what the index builds of 2026-12-17 wrote
     np.savez(path, meta=json.dumps(meta), **arrays)
     assert SequenceEncoder.load(path).weigh_reliability is False
-    meta["version"] = 3
+    meta["version"] = 4
     np.savez(path, meta=json.dumps(meta), **arrays)
-    with pytest.raises(ValueError, match="version 3"):
+    with pytest.raises(ValueError, match="version 4"):
         SequenceEncoder.load(path)
+
+
+@pytest.mark.parametrize("version", [1, 2])
+def test_an_index_built_before_the_velocity_parameters_keeps_its_features(
+    motions: list, tmp_path: Path, version: int
+) -> None:
+    legacy = SequenceEncoder(velocity_frame="clip", velocity_smooth_s=0.0, velocity_cap_cm=None)
+    path = legacy.fit(motions).save(tmp_path / "seq.npz")
+    with np.load(path) as data:
+        arrays = dict(data)
+    meta = json.loads(str(arrays.pop("meta")))
+    for name in ("velocity_frame", "velocity_smooth_s", "velocity_cap_cm"):
+        del meta["params"][name]
+    del meta["params"]["velocity_saturation_cm_s"], meta["params"]["joint_velocity_s"]
+    meta["version"] = version
+    np.savez(path, meta=json.dumps(meta), **arrays)
+    back = SequenceEncoder.load(path)
+    assert back.velocity_frame == "clip" and back.velocity_cap_cm is None
+    np.testing.assert_array_equal(back.sequence(motions[1]), legacy.sequence(motions[1]))

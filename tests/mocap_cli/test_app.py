@@ -186,3 +186,40 @@ def test_bench_encode_prints_the_ratio(mocap: Mocap, tmp_path: Path) -> None:
     bench = json.loads(result.stdout)
     for key in ("frames_per_s", "sklearn_frames_per_s", "ratio", "support_agreement"):
         assert key in bench
+
+
+def test_index_build_and_eval_take_model_parameters(
+    mocap: Mocap, library: Path, tmp_path: Path
+) -> None:
+    index = tmp_path / "index"
+    legacy = ("velocity_frame=clip", "velocity_cap_cm=null", "subsequence_ratio=null")
+    args = [a for p in legacy for a in ("--param", p)]
+    assert mocap("index", "build", library, "--index", index, *args).returncode == 0
+    manifest = json.loads((index / "manifest.json").read_text())
+    assert manifest["method"]["sequence_encoder"]["velocity_frame"] == "clip"
+    assert manifest["method"]["pyramid_encoder"]["velocity_cap_cm"] is None
+    assert manifest["method"]["ranking"]["subsequence_ratio"] is None
+    result = mocap("eval", "retrieval", library, "--no-baselines", "--json", *args)
+    assert result.returncode == 0, result.stderr
+    assert 0.0 < json.loads(result.stdout)["map"] <= 1.0
+
+
+@pytest.mark.parametrize(
+    ("command", "param", "named"),
+    [
+        ("build", "velocity_frame=sideways", "velocity_frame"),
+        ("build", "n_atomz=3", "n_atomz"),
+        ("eval", "n_components=8", "n_components"),  # an option of its own, not a --param
+        ("eval", "velocity_cap_cm", "velocity_cap_cm"),
+    ],
+)
+def test_a_bad_model_parameter_is_a_usage_error(
+    mocap: Mocap, library: Path, tmp_path: Path, command: str, param: str, named: str
+) -> None:
+    if command == "build":
+        result = mocap("index", "build", library, "--index", tmp_path / "i", "--param", param)
+    else:
+        result = mocap("eval", "retrieval", library, "--param", param)
+    assert result.returncode == 2 and named in result.stderr and "--param" in result.stderr
+    assert "Traceback" not in result.stderr
+    assert not (tmp_path / "i").exists()

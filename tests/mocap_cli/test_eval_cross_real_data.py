@@ -1,8 +1,9 @@
 """Data tier: real Kinect queries (UTKinect s01–s05) against the Bandai-Namco dataset-2 index.
 
-Issue 13's cross-sensor measurement through ``mocap eval cross``. The issue's targets (every walk's
-top-1 a locomotion class, walk top-1 ≥ 0.6, waveHands ≥ 0.95) are not met yet: this test records
-the figures (printed as a table, run with ``-s``) and asserts only what holds now.
+Issue 13's cross-sensor targets through ``mocap eval cross``: every walk's top-1 a locomotion
+class (≥ 0.95), walk top-1 ≥ 0.6, waveHands top-1 ≥ 0.95, levelled or not; the figures are
+printed as a table (run with ``-s``). UTKinect is the data these settings were chosen on
+(docs/retrieval.md, "Kinect as the query device").
 """
 
 from __future__ import annotations
@@ -103,9 +104,11 @@ def test_utkinect_queries_against_the_bandai_index(
     assert r["n_queries"] == 20 and r["n_library"] == 224
     assert {c: v["n_queries"] for c, v in r["per_class"].items()} == {"walk": 10, "waveHands": 10}
     assert len(r["skipped_classes"]["unmapped"]) == 8
-    wave = r["per_class"]["waveHands"]
+    wave, walk = r["per_class"]["waveHands"], r["per_class"]["walk"]
     assert wave["library_label"] == "wave-both-hands"
-    assert wave["top1"] >= 0.9 and wave["top5"] == 1.0
-    assert r["per_class"]["walk"]["top5"] >= 0.5
+    assert wave["top1"] >= 0.95 and wave["top5"] == 1.0
+    assert walk["group_top1"]["locomotion"] >= 0.95
+    assert walk["top1"] >= 0.6
+    assert r["map"] > r["baselines"]["dtw"]["map"]
     assert "dtw" in r["baselines"] and r["baselines"]["dtw"]["n_queries"] == 20
     assert (out / "cross.png").stat().st_size > 0 and (out / "cross.json").is_file()

@@ -37,3 +37,4 @@ def test_one_clip_its_bvh_motion_and_filmstrip(live: LiveServer) -> None:
     assert len(motion["frames"][0]) == 20 and len(motion["frames"][0][0]) == 3
     assert png.status_code == 200 and png.content[:8] == b"\x89PNG\r\n\x1a\n"
     assert missing.status_code == 404 and missing.json()["error"] == "ClipNotFound"
+    assert "/" not in missing.json()["detail"]  # the bundle's path on the server stays there
