@@ -304,6 +304,28 @@ def _sample_loop(
 
 
 _KINEMATIC = ("local", "root_rot", "root_pos", "yaw")
+HEADING_SLOW_S = 0.5
+"""σ (seconds) of the Gaussian that separates the slow heading (the envelope's) from the
+stride's sway."""
+
+
+def _heading_band(
+    headings: list[FloatArray], starts: list[int], sigma_frames: float
+) -> tuple[float, tuple[float, float]]:
+    """The takes' heading statistics that the envelope uses, from each take's heading relative
+    to its aligned start (radians) over the frames from the start on: the largest |heading|,
+    and the signed range of the slow heading (Gaussian over the whole take, σ
+    ``sigma_frames``) relative to its value at the start, widened to hold 0."""
+    from scipy.ndimage import gaussian_filter1d
+
+    largest, lo, hi = 0.0, 0.0, 0.0
+    for h, st in zip(headings, starts, strict=True):
+        largest = max(largest, float(np.abs(h[st:]).max()))
+        slow = gaussian_filter1d(h, sigma_frames, mode="nearest")[st:]
+        lo, hi = min(lo, float((slow - slow[0]).min())), max(hi, float((slow - slow[0]).max()))
+    return largest, (lo, hi)
+
+
 LOOP_SKIP_S = 0.25
 """A looping variant's draw starts this long before the variant: its first frames (frames
 1–3 come from their own conditionals) settle into the gait before the seam sees them."""
@@ -397,9 +419,18 @@ class MotionSynthesisModel(Estimator):
         Standard deviation (frames) of the Gaussian blending applied to the sampled SCF and root
         channels before export (0: none); the per-frame noise is white and would be jerky.
     heading_envelope : bool
-        After sampling, remove the part of the slowly varying heading (Gaussian, σ 0.5 s) that
-        lies outside the largest heading change of the training clips, so a straight walk does
-        not become a turn through accumulated dyaw.
+        After sampling, remove the part of the slowly varying heading (Gaussian, σ
+        :data:`HEADING_SLOW_S`) that lies outside the heading band of the training clips
+        (``heading_band``), so a straight walk does not become a turn through accumulated dyaw.
+    heading_band : str
+        ``"slow"`` (default): the band is the signed range of the takes' *slow* heading (the
+        same Gaussian) relative to its value at their aligned start, over the frames from it on
+        (``heading_band_``; a set that turns keeps its turn, a straight one stays within the
+        takes' own slow wander: run_normal −3.1° to +6.1°); ``"abs"``: ±``heading_range_``, the
+        largest |heading − heading at the start| of any training frame, the stride's sway
+        included (run_normal ±17.9°). Until 22 Dec 2026 the band was ±16.4° on run_normal (the
+        clock's tempo read in place of the heading) and a 10× run variant drifted by up to 28°
+        between its first and last tenth against the takes' 13° (docs/synthesis.md).
     align_window_s : float
         How far into each clip the start-pose alignment may look, in seconds.
     n_restarts : int
@@ -416,6 +447,10 @@ class MotionSynthesisModel(Estimator):
         The acceptance test also requires the variant's mean root speed within the range of the
         training clips' mean speeds (``pace_range_``) widened by this share on either side
         (negative: no pace check). 0.03 leaves 2 % of the issue's ±5 % to the foot clean-up.
+    accept_backtrack : int
+        A long variant (drawn piece by piece) whose piece fails every draw is drawn again from
+        the piece before it, at most this many times per variant (0: the closest draw is kept
+        and the variant goes on from it).
     noise_frames : float
         Standard deviation (frames) of the Gaussian filter applied in time to the per-frame
         innovations before sampling, rescaled to unit variance (0: white noise). With
@@ -455,7 +490,11 @@ class MotionSynthesisModel(Estimator):
     train_seconds_ : float
     n_training_frames_ : int
     heading_range_ : float
-        Largest |heading − heading at the aligned start| over the training frames (radians).
+        Largest |heading − heading at the aligned start| over the training frames from the
+        aligned start on (radians).
+    heading_band_ : tuple of float
+        The signed range (radians) of the takes' slow heading relative to its value at the
+        aligned start, over the frames from it on (``heading_band="slow"``), 0 inside it.
     phase_tempo_, phase_start_ : ndarray
         Per training clip: tempo of the linear gait phase (rad/frame) and its phase at the
         aligned start.
@@ -482,6 +521,7 @@ class MotionSynthesisModel(Estimator):
         function_scale: float = 0.0,
         smooth_frames: float = 0.0,
         heading_envelope: bool = True,
+        heading_band: str = "slow",
         align_window_s: float = 1.5,
         inducing: str = "kmeans++",
         n_restarts: int = 1,
@@ -489,6 +529,7 @@ class MotionSynthesisModel(Estimator):
         accept_margin: float = 0.1,
         accept_retries: int = 5,
         accept_pace_margin: float = 0.03,
+        accept_backtrack: int = 0,
         noise_frames: float = 2.0,
         foot_pace_s: float = 1.0,
         foot_smooth_frames: float = 3.0,
@@ -501,6 +542,7 @@ class MotionSynthesisModel(Estimator):
         self.smoothness_candidates = smoothness_candidates
         self.calibration_variants = calibration_variants
         self.accept_pace_margin = accept_pace_margin
+        self.accept_backtrack = accept_backtrack
         self.foot_ik_smooth_frames = foot_ik_smooth_frames
         self.foot_ik = foot_ik
         self.foot_smooth_frames = foot_smooth_frames
@@ -522,6 +564,7 @@ class MotionSynthesisModel(Estimator):
         self.smooth_frames = smooth_frames
         self.function_scale = function_scale
         self.heading_envelope = heading_envelope
+        self.heading_band = heading_band
         self.align_window_s = align_window_s
         self.random_state = random_state
 
@@ -642,8 +685,10 @@ class MotionSynthesisModel(Estimator):
         if progress is not None:
             progress("done", 1.0)
         self.n_training_frames_ = int(sum(f.shape[0] for f in frames))
-        self.heading_range_ = float(max(np.abs(f[:, -1]).max() for f in frames))
         rp0 = 6 * s.n_modelled
+        self.heading_range_, self.heading_band_ = _heading_band(
+            [f[:, rp0 + 7] for f in frames], starts, round(HEADING_SLOW_S / s.frame_time)
+        )
         pace = [
             np.linalg.norm(f[1:, rp0 + 4 : rp0 + 6], axis=1).mean() / s.frame_time for f in frames
         ]
@@ -1113,8 +1158,6 @@ class MotionSynthesisModel(Estimator):
         -------
         SampleReport
         """
-        from scipy.ndimage import gaussian_filter1d
-
         if loop and n_frames < 8:
             raise ValueError(f"a looping variant needs at least 8 frames, got {n_frames}")
         fps = 1.0 / self.structure_.frame_time
@@ -1136,12 +1179,7 @@ class MotionSynthesisModel(Estimator):
                 for sg in segments
             ]
         if self.heading_envelope:
-            # Keep the slow part of the heading within the range the training clips turned.
-            yaw = np.concatenate([[0.0], np.cumsum(frames[1:, 6 * jm + 6])])
-            slow = gaussian_filter1d(yaw, 0.5 * fps, mode="nearest")
-            limit = self.heading_range_
-            yaw = yaw - (slow - np.clip(slow, -limit, limit))
-            frames[1:, 6 * jm + 6] = np.diff(yaw)
+            frames[1:, 6 * jm + 6] = np.diff(self._enveloped_heading(frames[1:, 6 * jm + 6]))
         pad = n_frames if loop else 0
         if pad:
             frames = np.concatenate([frames[-pad:], frames, frames[:pad]])
@@ -1161,6 +1199,29 @@ class MotionSynthesisModel(Estimator):
         clip = to_clip(self.structure_, motion.local, motion.root_rot, motion.root_pos)
         clip = compact_clip(clip, self.structure_) if compact else clip
         return SampleReport(clip=clip, segments=segments, loop=loop)
+
+    def heading_limits(self) -> tuple[float, float]:
+        """The band (radians, relative to the start) that the envelope keeps a variant's slow
+        heading in (``heading_band``)."""
+        if self.heading_band == "abs":
+            return -self.heading_range_, self.heading_range_
+        if self.heading_band == "slow":
+            lo, hi = self.heading_band_
+            return lo, hi
+        raise ValueError(f"heading_band must be 'slow' or 'abs', got {self.heading_band!r}")
+
+    def _enveloped_heading(self, dyaw: FloatArray) -> FloatArray:
+        """The heading (from 0) of the steps ``dyaw`` with the part of its slow component
+        (Gaussian, σ :data:`HEADING_SLOW_S`) outside :meth:`heading_limits` removed; the slow
+        heading is taken relative to its own value at frame 0, as the takes' band is."""
+        from scipy.ndimage import gaussian_filter1d
+
+        yaw = np.concatenate([[0.0], np.cumsum(dyaw)])
+        slow = gaussian_filter1d(yaw, HEADING_SLOW_S / self.structure_.frame_time, mode="nearest")
+        lo, hi = self.heading_limits()
+        rel = slow - slow[0]
+        out: FloatArray = yaw - (rel - np.clip(rel, lo, hi))
+        return out
 
     def _draw_whole(
         self, n_frames: int, rng: np.random.Generator, cycle_frames: int | None
@@ -1199,7 +1260,10 @@ class MotionSynthesisModel(Estimator):
         self, n_frames: int, seg: int, rng: np.random.Generator, cycle_frames: int | None
     ) -> tuple[FloatArray, list[Segment]]:
         """Frame vectors of a long variant drawn and tested piece by piece (about ``seg``
-        frames each; the last piece takes the remainder)."""
+        frames each; the last piece takes the remainder). A piece whose every draw fails sends
+        the draw back to the piece before it (at most ``accept_backtrack`` times per variant):
+        the state a piece starts from (its predecessor's last frames) can be one from which no
+        draw reaches the takes' pace."""
         frames, motion = self._sample_start(n_frames, rng)
         self._clock(frames, rng, cycle_frames)
         betas = self._function(rng)
@@ -1207,50 +1271,81 @@ class MotionSynthesisModel(Estimator):
         n_pieces = max(1, round(n_frames / seg))
         bounds = np.linspace(0, n_frames, n_pieces + 1).round().astype(int)
         bounds[0] = 3
-        context = 8  # frames of noise before a piece that its colouring sees
+        pieces = list(itertools.pairwise(bounds.tolist()))
+        # the kinematic state each piece starts from (that of the frame before it)
+        starts: list[dict[str, FloatArray]] = [
+            {key: motion[key].copy() for key in ("world_r", "world_p")}
+        ]
         segments: list[Segment] = []
-        for a, b in itertools.pairwise(bounds.tolist()):
-            state = {key: motion[key].copy() for key in ("world_r", "world_p")}
-            kept: FloatArray | None = None
-            kept_raw: FloatArray | None = None
-            kept_state: dict[str, FloatArray] = {}
-            kept_end: dict[str, FloatArray] = {}
-            best_violation = np.inf
-            rejected = 0
-            lo = max(0, a - context)
-            xi = np.zeros_like(raw)
-            for _ in range(max(0, self.accept_retries) + 1):
-                motion["world_r"][:], motion["world_p"][:] = state["world_r"], state["world_p"]
-                raw[a:b] = rng.standard_normal((b - a, raw.shape[1]))
-                # not "wrap": the piece's last frames would be coloured by its context's noise
-                xi[lo:b] = self._colour(raw[lo:b].copy(), mode="reflect")
-                self._run_loop(frames, motion, xi, betas, a, b)
-                if self.accept_retries <= 0:
-                    best_violation = 0.0
-                    break
-                violation = self.acceptance_violation(self._smoothed(frames[max(0, a - 1) : b]))
-                if violation < best_violation:
-                    best_violation = violation
-                    kept, kept_raw = frames[a:b].copy(), raw[a:b].copy()
-                    kept_state = {k: motion[k][a:b].copy() for k in _KINEMATIC}
-                    kept_end = {k: motion[k].copy() for k in ("world_r", "world_p")}
-                if violation == 0.0:
-                    break
-                rejected += 1
-            accepted = best_violation == 0.0
-            if not accepted and kept is not None and kept_raw is not None:
-                # the closest draw, and its noise (the next piece's colouring sees its end)
-                frames[a:b], raw[a:b] = kept, kept_raw
-                for k in _KINEMATIC:
-                    motion[k][a:b] = kept_state[k]
-                motion["world_r"][:], motion["world_p"][:] = (
-                    kept_end["world_r"],
-                    kept_end["world_p"],
-                )
-            segments.append(
-                Segment(0 if a == 3 else a, b, rejected - (0 if accepted else 1), accepted)
-            )
+        backtracks = 0
+        carried = 0  # draws rejected in pieces drawn again after a backtrack
+        i = 0
+        while i < len(pieces):
+            a, b = pieces[i]
+            state = starts[i]
+            accepted, rejected = self._draw_piece(frames, motion, raw, betas, rng, a, b, state)
+            if not accepted and i > 0 and backtracks < self.accept_backtrack:
+                backtracks += 1
+                # every draw of this piece and the kept draw of the one before are rejected
+                carried += rejected + segments.pop().rejected + 1
+                del starts[i:]
+                i -= 1
+                continue
+            rejected += carried - (0 if accepted else 1)
+            segments.append(Segment(0 if a == 3 else a, b, rejected, accepted))
+            carried = 0
+            starts.append({key: motion[key].copy() for key in ("world_r", "world_p")})
+            i += 1
         return self._smoothed(frames), segments
+
+    def _draw_piece(
+        self,
+        frames: FloatArray,
+        motion: dict[str, FloatArray],
+        raw: FloatArray,
+        betas: list[FloatArray],
+        rng: np.random.Generator,
+        a: int,
+        b: int,
+        state: dict[str, FloatArray],
+    ) -> tuple[bool, int]:
+        """Draw frames ``a`` to ``b − 1`` (in place, from the kinematic ``state`` of frame
+        ``a − 1``) until one passes the acceptance test, at most ``accept_retries + 1`` times;
+        the closest draw is kept if none does. Returns whether one passed and the draws
+        rejected (counting the kept one if it failed)."""
+        context = 8  # frames of noise before a piece that its colouring sees
+        kept: FloatArray | None = None
+        kept_raw: FloatArray | None = None
+        kept_state: dict[str, FloatArray] = {}
+        kept_end: dict[str, FloatArray] = {}
+        best_violation = np.inf
+        rejected = 0
+        lo = max(0, a - context)
+        xi = np.zeros_like(raw)
+        for _ in range(max(0, self.accept_retries) + 1):
+            motion["world_r"][:], motion["world_p"][:] = state["world_r"], state["world_p"]
+            raw[a:b] = rng.standard_normal((b - a, raw.shape[1]))
+            # not "wrap": the piece's last frames would be coloured by its context's noise
+            xi[lo:b] = self._colour(raw[lo:b].copy(), mode="reflect")
+            self._run_loop(frames, motion, xi, betas, a, b)
+            if self.accept_retries <= 0:
+                return True, 0
+            violation = self.acceptance_violation(self._smoothed(frames[max(0, a - 1) : b]))
+            if violation < best_violation:
+                best_violation = violation
+                kept, kept_raw = frames[a:b].copy(), raw[a:b].copy()
+                kept_state = {k: motion[k][a:b].copy() for k in _KINEMATIC}
+                kept_end = {k: motion[k].copy() for k in ("world_r", "world_p")}
+            if violation == 0.0:
+                return True, rejected
+            rejected += 1
+        if kept is not None and kept_raw is not None:
+            # the closest draw, and its noise (the next piece's colouring sees its end)
+            frames[a:b], raw[a:b] = kept, kept_raw
+            for k in _KINEMATIC:
+                motion[k][a:b] = kept_state[k]
+            motion["world_r"][:], motion["world_p"][:] = kept_end["world_r"], kept_end["world_p"]
+        return False, rejected
 
     def _close_loop(self, frames: FloatArray, n_frames: int, extra: int) -> FloatArray:
         """The first ``n_frames`` frame vectors, their first ``extra`` frames cross-faded from
@@ -1295,6 +1390,7 @@ class MotionSynthesisModel(Estimator):
             models=sorted(self.models_),
             train_seconds=self.train_seconds_,
             heading_range=self.heading_range_,
+            heading_band=list(self.heading_band_),
             speed_range=list(self.speed_range_),
             pace_range=list(self.pace_range_),
             smoothness=[self.noise_frames_, self.smooth_frames_],
@@ -1336,6 +1432,8 @@ class MotionSynthesisModel(Estimator):
             model.train_seconds_ = float(meta["train_seconds"])
             model.n_training_frames_ = int(meta["n_training_frames"])
             model.heading_range_ = float(meta["heading_range"])
+            band = meta.get("heading_band", [-model.heading_range_, model.heading_range_])
+            model.heading_band_ = (float(band[0]), float(band[1]))
             lo, hi = meta["speed_range"]
             model.speed_range_ = (float(lo), float(hi))
             p_lo, p_hi = meta["pace_range"]

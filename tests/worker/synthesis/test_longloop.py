@@ -253,3 +253,80 @@ def test_loop_lengths_and_tempo_keep_whole_cycles(model: MotionSynthesisModel) -
     both = [2.0 * np.pi * k / n for k in (2, 3)]
     outside = [max(0.0, lo - r, r - hi) for r in both]
     assert max(0.0, lo - got, got - hi) == min(outside)
+
+
+def test_the_heading_band_is_the_takes_slow_heading_from_their_start(
+    model: MotionSynthesisModel, walk_clips: list[BvhClip], tmp_path: Path
+) -> None:
+    from scipy.ndimage import gaussian_filter1d
+
+    from worker.synthesis.model import HEADING_SLOW_S
+
+    s, _, _, starts, frames = MotionSynthesisModel(**SMALL).training_frames(walk_clips)
+    col = 6 * s.n_modelled + 7  # the heading relative to the aligned start
+    sigma = round(HEADING_SLOW_S / s.frame_time)
+    slow = [
+        gaussian_filter1d(f[:, col], sigma, mode="nearest")[st:]
+        for f, st in zip(frames, starts, strict=True)
+    ]
+    lo, hi = model.heading_band_
+    assert lo == pytest.approx(min(0.0, *[float((h - h[0]).min()) for h in slow]))
+    assert hi == pytest.approx(max(0.0, *[float((h - h[0]).max()) for h in slow]))
+    # the largest heading of any frame from the start (not the tempo of the clock, the last column)
+    largest = max(float(np.abs(f[st:, col]).max()) for f, st in zip(frames, starts, strict=True))
+    assert model.heading_range_ == pytest.approx(largest)
+    assert hi - lo < 2 * model.heading_range_  # the stride's sway is not in the band
+    assert model.heading_limits() == (lo, hi)
+    assert clone_with(model, heading_band="abs").heading_limits() == (
+        -model.heading_range_,
+        model.heading_range_,
+    )
+    with pytest.raises(ValueError, match="heading_band"):
+        clone_with(model, heading_band="wide").heading_limits()
+    loaded = MotionSynthesisModel.load(model.save(tmp_path / "m.npz"))
+    assert loaded.heading_band_ == pytest.approx(model.heading_band_)
+
+
+def test_the_envelope_keeps_a_drifting_heading_in_the_band(model: MotionSynthesisModel) -> None:
+    from scipy.ndimage import gaussian_filter1d
+
+    from worker.synthesis.model import HEADING_SLOW_S
+
+    n = 900  # 30 s: a heading drifting by 60° with a stride's sway on top
+    t = np.arange(n)
+    yaw = np.radians(60.0) * t / n + np.radians(8.0) * np.sin(2 * np.pi * t / 33)
+    out = model._enveloped_heading(np.diff(yaw))
+    assert out.shape == yaw.shape and out[0] == 0.0
+    sigma = HEADING_SLOW_S / model.structure_.frame_time
+    lo, hi = model.heading_limits()
+    # the heading averaged over each sway period, from the slow heading at the start (as the
+    # takes' band is): within the band (it drifted to 60°)
+    start = gaussian_filter1d(yaw, sigma, mode="nearest")[0]
+    means = out[: n // 33 * 33].reshape(-1, 33).mean(axis=1) - start
+    assert means.min() >= lo - np.radians(1.0) and means.max() <= hi + np.radians(1.0), means
+    # the sway is kept: away from the ends, the fast part of the heading is the input's
+    fast_in = yaw - gaussian_filter1d(yaw, sigma, mode="nearest")
+    fast_out = out - gaussian_filter1d(out, sigma, mode="nearest")
+    np.testing.assert_allclose(fast_out[100:-100], fast_in[100:-100], atol=np.radians(1.0))
+
+
+def test_backtracking_redraws_the_piece_before_a_piece_that_fails(
+    model: MotionSynthesisModel,
+) -> None:
+    n = 3 * model.segment_frames()
+    draws = model.accept_retries + 1
+    for backtrack in (0, 2):
+        hopeless = clone_with(model, accept_backtrack=backtrack)
+        hopeless.speed_range_ = (1e6, 2e6)  # every draw fails the test
+        report = hopeless.sample_report(n, np.random.default_rng(3))
+        assert len(report.segments) == 3 and _contiguous(report.segments, n)
+        assert not any(s.accepted for s in report.segments)
+        # each backtrack draws the failed piece and the one before it again: (3 + 2 B) pieces'
+        # draws in all, of which the three kept ones are not counted as rejected
+        assert report.rejected == (3 + 2 * backtrack) * draws - 3, report.segments
+    # with pieces that pass, backtracking changes nothing
+    rng = np.random.default_rng(7)
+    plain = model.sample_report(n, rng)
+    if plain.accepted:
+        again = clone_with(model, accept_backtrack=2).sample_report(n, np.random.default_rng(7))
+        np.testing.assert_array_equal(again.clip.values, plain.clip.values)

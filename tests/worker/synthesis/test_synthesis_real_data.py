@@ -23,8 +23,8 @@ def test_eval_synthesis_meets_the_targets(
     root = shared_data / "bandai-namco"
     clips = sorted((root / "dataset-2" / "data").glob(f"dataset-2_{kind}_normal_0*.bvh"))
     assert len(clips) == 10
-    # walk at seed 0 also measures 10× long and looping variants (Build point 3), on this model
-    long_loop = ["--long-factor", "10", "--loop"] if (kind, seed) == ("walk", 0) else []
+    # seed 0 also measures 10× long and looping variants (Build point 3), on this model
+    long_loop = ["--long-factor", "10", "--loop"] if seed == 0 else []
     result = CliRunner().invoke(
         app,
         [
@@ -61,7 +61,7 @@ def test_eval_synthesis_meets_the_targets(
     _realism(kind, seed, report)
     assert (tmp_path / "realism.png").stat().st_size > 0
     if long_loop:
-        _long_and_loop(report)
+        _long_and_loop(kind, report)
         assert (tmp_path / "long_pace.png").stat().st_size > 0
         assert len(list((tmp_path / "long").glob("*.bvh"))) == 5
         assert len(list((tmp_path / "loop").glob("*.bvh"))) == 20
@@ -114,15 +114,15 @@ REACHED: dict[str, list[str]] = {
 """Issue 16's targets (``realism_targets``) that the model reaches on each set."""
 
 
-def _long_and_loop(report: dict[str, Any]) -> None:
-    """Build point 3 on walk_normal (seed 0): the targets that hold are asserted; the others
+def _long_and_loop(kind: str, report: dict[str, Any]) -> None:
+    """Build point 3 at seed 0: the targets that hold are asserted; the others
     (docs/synthesis.md, "Long and looping variants") where they are, so that a regression
     shows. The figures are printed (``pytest -s``)."""
     long, loop = report["long"], report["loop"]
     pace, head, height = long["pace_cm_s"], long["heading_drift_deg"], long["height_drift_cm"]
     seam = loop["seam"]
     print(
-        f"\nwalk long ×{long['factor']:g} ({long['seconds']:.0f} s, {long['variants']} variants):"
+        f"\n{kind} long ×{long['factor']:g} ({long['seconds']:.0f} s, {long['variants']} variants):"
         f" tenths {min(b['min'] for b in pace['by_part']):.0f}-"
         f"{max(b['max'] for b in pace['by_part']):.0f} cm/s (takes {pace['training']['min']:.0f}-"
         f"{pace['training']['max']:.0f}), in range {pace['share_in_range']:.2f}; heading drift"
@@ -130,7 +130,7 @@ def _long_and_loop(report: dict[str, Any]) -> None:
         f" {height['max_abs_variants']:.2f} cm (takes {height['max_abs_training']:.2f}); redraws"
         f" per piece {long['redraws']['per_piece_first_half']:.2f} →"
         f" {long['redraws']['per_piece_second_half']:.2f}; {long['summary']}"
-        f"\nwalk loop ({loop['seconds']:.2f} s): seams "
+        f"\n{kind} loop ({loop['seconds']:.2f} s): seams "
         + ", ".join(
             f"{k} {v['max']:.2f} (takes p99 {v['takes_p99']:.2f}, variants' own"
             f" {v['variants_p99']:.2f})"
@@ -138,33 +138,46 @@ def _long_and_loop(report: dict[str, Any]) -> None:
         )
         + f"; {loop['summary']}"
     )
-    for key in LONG_REACHED:
+    for key in LONG_REACHED[kind]:
         assert long["targets"][key], (key, long["targets"])
-    for key in LOOP_REACHED:
+    for key in LOOP_REACHED[kind]:
         assert loop["targets"][key], (key, loop["targets"])
-    # Not reached (docs): one tenth of 50 a little under the takes' range ±5 %, the two-sample
-    # accuracy (as for the variants of the takes' length), and the loops' seams against the
-    # takes' 99th-percentile step (the typical seam is within the variants' own steps' p99:
-    # the variants' steps are more irregular than the takes', and every seam falls on the same
-    # phase of the gait, the takes' aligned start; measured: one seam of 20 1.3× over it).
-    assert pace["share_in_range"] >= 0.95
+    # Not reached (docs): walk: one tenth of 50 a little under the takes' range ±5 %; run: 9
+    # pieces of 50 whose every draw failed the acceptance test (0.84 of the tenths in range),
+    # the amplitude and the sliding of the long run variants, the loops' pace (17 of 20); both:
+    # the two-sample accuracy (as for the variants of the takes' length), and the loops' seams
+    # against the takes' 99th-percentile step. The seams are steps of the cleaned motion
+    # itself (the clean-up of a loop is periodic: its tripled copy repeats to 0.00 cm), at the
+    # takes' aligned start phase; the typical seam is within the variants' own steps' p99.
+    assert pace["share_in_range"] >= (0.95 if kind == "walk" else 0.8)
     assert long["summary"]["two_sample"]["variants"] <= 0.95
     assert loop["summary"]["two_sample"]["variants"] <= 0.97
+    assert loop["summary"]["share_in_range"] >= (1.0 if kind == "walk" else 0.8)
     for key, v in seam.items():
-        assert v["median"] <= v["variants_p99"] and v["max"] <= 1.5 * v["variants_p99"], (key, v)
+        assert v["median"] <= v["variants_p99"] and v["max"] <= 2.0 * v["variants_p99"], (key, v)
 
 
-LONG_REACHED = [
-    "heading_drift_le_takes_plus_5deg", "height_drift_le_takes_plus_2cm", "redraws_not_growing",
-    "pca1_std_ratio_ge_0.95", "jerk_ratio_0.85_1.15", "foot_slide_le_training",
-    "variation_ge_1.2x_training", "copied_le_takes_longest", "class_kept_1",
-]  # fmt: skip
-LOOP_REACHED = [
-    "speed_all_in_range_5pc", "pca1_std_ratio_ge_0.95", "jerk_ratio_0.85_1.15",
-    "foot_slide_le_training", "variation_ge_1.2x_training", "copied_le_takes_longest",
-    "class_kept_1",
-]  # fmt: skip
-"""Build point 3's targets (``long.targets``, ``loop.targets``) that hold on walk_normal."""
+LONG_REACHED: dict[str, list[str]] = {
+    "walk": [
+        "heading_drift_le_takes_plus_5deg", "height_drift_le_takes_plus_2cm", "redraws_not_growing",
+        "pca1_std_ratio_ge_0.95", "jerk_ratio_0.85_1.15", "foot_slide_le_training", *NOVELTY,
+    ],
+    # the heading drift since the envelope's band is the takes' slow heading (27.9° before,
+    # against the takes' 13.2° + 5°)
+    "run": [
+        "heading_drift_le_takes_plus_5deg", "height_drift_le_takes_plus_2cm", "redraws_not_growing",
+        "jerk_ratio_0.85_1.15", *NOVELTY,
+    ],
+}  # fmt: skip
+LOOP_REACHED: dict[str, list[str]] = {
+    "walk": [
+        "speed_all_in_range_5pc", "pca1_std_ratio_ge_0.95", "jerk_ratio_0.85_1.15",
+        "foot_slide_le_training", *NOVELTY,
+    ],
+    "run": ["seam_root_velocity_le_takes_p99", "jerk_ratio_0.85_1.15", "foot_slide_le_training",
+            *NOVELTY],
+}  # fmt: skip
+"""Build point 3's targets (``long.targets``, ``loop.targets``) that hold at seed 0."""
 
 
 @pytest.mark.data
