@@ -26,11 +26,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from indexer.band_dtw import SequenceStore, Subsequence
+from indexer.body import Body, BodyMethodError
 from indexer.encoder import PyramidEncoder
 from indexer.methods import DEFAULT_METHOD, METHODS, Method
 from indexer.pyramid import Descriptor, DescriptorMatrix
 from indexer.sequences import SequenceEncoder
-from indexer.weighted_steps import QueryReliability
+from indexer.weighted_steps import BodySteps, QueryReliability, body_embeddings
 from mocap_common.threads import single_thread_faiss
 from motion.normalise import NormalisedMotion
 
@@ -141,16 +142,20 @@ class RankingParams:
         fps: float,
         *,
         reliability: QueryReliability | None = None,
+        part: BodySteps | None = None,
     ) -> FloatArray:
         """Banded DTW from ``query`` to ``rows`` of ``store`` (all when None), duration-gated.
 
         With ``reliability``, the step cost counts the query's unreliable features less
-        (:mod:`indexer.weighted_steps`).
+        (:mod:`indexer.weighted_steps`); with ``part``, only a part of the body counts (its
+        weights already include the query's reliability).
         """
         lengths = np.diff(store.offsets) // store.dims
         window = self.window_frames(fps)
         sub = self.subsequence(fps)
-        if reliability is None:
+        if part is not None:
+            d = part.distances(store, query, rows, window, squared=self.squared, subsequence=sub)
+        elif reliability is None:
             d = store.distances(query, rows, window, squared=self.squared, subsequence=sub)
         else:
             d = reliability.distances(
@@ -239,6 +244,7 @@ class Ranker:
         single_thread_faiss()
         self.faiss = faiss.IndexFlatL2(embeddings.shape[1])
         self.faiss.add(embeddings)
+        self.embeddings = embeddings
         self.stpm: DescriptorMatrix | None = None
         self.bags: FloatArray | None = None
         if codes and codes[0].descriptor is not None and n_columns is not None:
@@ -253,10 +259,32 @@ class Ranker:
     def window(self) -> int:
         return self.params.window_frames(self.target_fps)
 
-    def _dtw(self, query: ClipCode, rows: IntArray) -> FloatArray:
+    def _dtw(self, query: ClipCode, rows: IntArray, part: BodyQuery | None = None) -> FloatArray:
         return self.params.rerank(
-            self.store, query.sequence, rows, self.target_fps, reliability=query.reliability
+            self.store,
+            query.sequence,
+            rows,
+            self.target_fps,
+            reliability=query.reliability,
+            part=part.steps if part is not None else None,
         )
+
+    def _part_distances(self, query: ClipCode, part: BodyQuery) -> FloatArray:
+        """A body-part query: banded DTW on the part over the first stage's candidates.
+
+        The candidates are the nearest embeddings with every keyframe's codes seen through the
+        part (:func:`indexer.weighted_steps.body_metric`); a library re-ranked in full skips
+        the first stage.
+        """
+        n = len(self)
+        k = self.params.candidate_count(n)
+        if k >= n:
+            return self._dtw(query, np.arange(n, dtype=np.int64), part)
+        library = body_embeddings(self.embeddings, part.root).astype(np.float64)
+        q = body_embeddings(query.embedding, part.root).astype(np.float64)
+        first: FloatArray = ((library - q[None, :]) ** 2).sum(axis=1)
+        top = np.argsort(first, kind="stable")[:k].astype(np.int64)
+        return _merge(first, top, self._dtw(query, top, part))
 
     def _first_stage(self, query: ClipCode, method: Method) -> FloatArray:
         """Distances of every row under the first stage of ``method``."""
@@ -274,15 +302,23 @@ class Ranker:
         out[rows[0]] = dist[0]
         return out
 
-    def distances(self, query: ClipCode, method: Method = DEFAULT_METHOD) -> FloatArray:
+    def distances(
+        self, query: ClipCode, method: Method = DEFAULT_METHOD, *, part: BodyQuery | None = None
+    ) -> FloatArray:
         """A distance for every library row, consistent with the method's final order.
 
         Re-ranked candidates get their DTW distance; the others get a value above every
-        candidate's, in first-stage order.
+        candidate's, in first-stage order. ``part``: match a part of the body only
+        (:mod:`indexer.body`; the two DTW methods), None for the whole body.
         """
         if method not in METHODS:
             raise ValueError(f"unknown method {method!r} (known: {', '.join(METHODS)})")
         n = len(self)
+        if part is not None:
+            check_body_method(method)
+            if method == "band-dtw":
+                return self._dtw(query, np.arange(n, dtype=np.int64), part)
+            return self._part_distances(query, part)
         if method == "band-dtw":
             return self._dtw(query, np.arange(n, dtype=np.int64))
         first = self._first_stage(query, method)
@@ -290,11 +326,51 @@ class Ranker:
             return first
         k = self.params.candidate_count(n)
         top = np.argsort(first, kind="stable")[:k].astype(np.int64)
-        dtw = self._dtw(query, top)
-        out = np.empty(n)
-        rest = np.setdiff1d(np.arange(n), top)
-        tail_start = float(dtw.max()) + 1.0 if dtw.size else 0.0
-        rank_rest = np.argsort(np.argsort(first[rest], kind="stable"), kind="stable")
-        out[rest] = tail_start + rank_rest
-        out[top] = dtw
-        return out
+        return _merge(first, top, self._dtw(query, top))
+
+
+def _merge(first: FloatArray, top: IntArray, dtw: FloatArray) -> FloatArray:
+    """DTW distances for the candidates ``top``; the rest after them in first-stage order."""
+    n = first.shape[0]
+    out = np.empty(n)
+    rest = np.setdiff1d(np.arange(n), top)
+    tail_start = float(dtw.max()) + 1.0 if dtw.size else 0.0
+    rank_rest = np.argsort(np.argsort(first[rest], kind="stable"), kind="stable")
+    out[rest] = tail_start + rank_rest
+    out[top] = dtw
+    return out
+
+
+BODY_METHODS: tuple[Method, ...] = ("embed+band-dtw", "band-dtw")
+"""The methods that can match a part of the body (the others compare whole-body codes)."""
+
+
+def check_body_method(method: str) -> None:
+    """Raise :class:`indexer.body.BodyMethodError` for a method without partial-body search."""
+    if method not in BODY_METHODS:
+        raise BodyMethodError(
+            f"method {method!r} matches the whole body only; a body part needs "
+            f"{' or '.join(BODY_METHODS)}"
+        )
+
+
+@dataclass(frozen=True)
+class BodyQuery:
+    """A query's part of the body, as the two stages use it.
+
+    Attributes
+    ----------
+    body : Body
+    steps : BodySteps
+        The re-ranking's step cost.
+    root : ndarray of shape (n_components, n_components)
+        The first stage's keyframe transform.
+    """
+
+    body: Body
+    steps: BodySteps
+    root: FloatArray
+
+    @classmethod
+    def of(cls, encoder: SequenceEncoder, motion: NormalisedMotion, body: Body) -> BodyQuery:
+        return cls(body=body, steps=encoder.body_steps(motion, body), root=encoder.body_root(body))

@@ -19,14 +19,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from indexer.band_dtw import SequenceStore
+from indexer.body import Body, parse_body
 from indexer.bundle import BundleWriter, IndexBundle, hash_file
 from indexer.catalog import ClipFilter, ClipRecord
 from indexer.encoder import PyramidEncoder
-from indexer.engine import ClipCode, RankingParams, RetrievalModel
+from indexer.engine import BodyQuery, ClipCode, RankingParams, RetrievalModel, check_body_method
 from indexer.errors import DuplicateClipError, QueryTooShortError, TooShortError
 from indexer.methods import DEFAULT_METHOD, METHODS, Method
 from indexer.pyramid import Descriptor, DescriptorMatrix
 from indexer.sequences import SequenceEncoder
+from indexer.weighted_steps import body_embeddings
 from mocap_common.progress import progress_bar
 from motion.errors import MotionError
 from motion.formats import motion_files as expand_motion_files
@@ -268,6 +270,10 @@ def remove_from_index(ids: Sequence[int], index_dir: Path) -> int:
     return len(ids)
 
 
+_PART_CACHE = 4
+"""Body parts whose first-stage library embeddings a :class:`LibraryIndex` keeps."""
+
+
 class LibraryIndex:
     """A bundle opened for searching, with its models loaded once.
 
@@ -288,6 +294,8 @@ class LibraryIndex:
         self._stpm: DescriptorMatrix | None = None
         self._bags: NDArray[np.float64] | None = None
         self._store: SequenceStore | None = None
+        self._vectors: NDArray[np.float32] | None = None
+        self._part_vectors: dict[bytes, NDArray[np.float32]] = {}
 
     def close(self) -> None:
         self.bundle.close()
@@ -314,7 +322,9 @@ class LibraryIndex:
             self._store = SequenceStore.from_packed(data.reshape(-1), offsets * dims, dims)
         return self._store
 
-    def _dtw(self, code: ClipCode, ids: NDArray[np.int64]) -> NDArray[np.float64]:
+    def _dtw(
+        self, code: ClipCode, ids: NDArray[np.int64], part: BodyQuery | None = None
+    ) -> NDArray[np.float64]:
         rows = np.searchsorted(self.bundle.ids, ids).astype(np.int64)
         store = self._sequence_store()
         return self.params.rerank(
@@ -323,7 +333,30 @@ class LibraryIndex:
             rows,
             self.model.sequences.target_fps,
             reliability=code.reliability,
+            part=part.steps if part is not None else None,
         )
+
+    def _part_candidates(
+        self, code: ClipCode, part: BodyQuery, allowed: NDArray[np.int64], n_cand: int
+    ) -> NDArray[np.int64]:
+        """The first stage of a body-part query: the ``n_cand`` allowed clips whose embeddings
+        are nearest seen through the part (every allowed clip when they are no more)."""
+        if n_cand >= allowed.size:
+            return allowed
+        if self._vectors is None:
+            self._vectors = self.bundle.vectors(self.bundle.ids)
+        key = part.root.tobytes()
+        library = self._part_vectors.pop(key, None)
+        if library is None:
+            library = body_embeddings(self._vectors, part.root)
+        self._part_vectors[key] = library  # most recently used last
+        while len(self._part_vectors) > _PART_CACHE:
+            self._part_vectors.pop(next(iter(self._part_vectors)))
+        rows = np.searchsorted(self.bundle.ids, allowed)
+        q = body_embeddings(code.embedding, part.root)
+        first = ((library[rows] - q[None, :]) ** 2).sum(axis=1, dtype=np.float64)
+        order = np.argsort(first, kind="stable")[:n_cand]
+        return allowed[order]
 
     def _bag_matrix(self) -> NDArray[np.float64]:
         if self._bags is None:
@@ -358,12 +391,23 @@ class LibraryIndex:
         method: Method = DEFAULT_METHOD,
         filters: ClipFilter | None = None,
         exclude: Iterable[int] = (),
+        body: Body | str | None = None,
     ) -> tuple[list[Hit], dict[str, float]]:
-        """The ``k`` best clips for a query motion, and the time spent per stage (ms)."""
+        """The ``k`` best clips for a query motion, and the time spent per stage (ms).
+
+        ``body``: match a part of the body only (:func:`indexer.body.parse_body`); None or
+        ``"whole"`` ranks whole bodies.
+        """
         if method not in METHODS:
             raise MotionError(f"unknown method {method!r} (known: {', '.join(METHODS)})")
+        chosen = parse_body(body)
+        if not chosen.is_whole:
+            check_body_method(method)
         t0 = time.perf_counter()
         code = self.encode(motion)
+        part = None
+        if not chosen.is_whole:
+            part = BodyQuery.of(self.model.sequences, motion, chosen)
         t1 = time.perf_counter()
         excluded = np.fromiter(exclude, dtype=np.int64)
         restricted = filters is not None or excluded.size > 0
@@ -387,6 +431,11 @@ class LibraryIndex:
             first = 1.0 - matrix.normalised_kernel(code.descriptor)[rows]
             order = np.argsort(first, kind="stable")
             cand_ids, cand_first = allowed[order], first[order]
+        elif part is not None:
+            n_cand = max(k, self.params.candidate_count(allowed.size))
+            if method == "band-dtw":
+                n_cand = allowed.size
+            cand_ids = self._part_candidates(code, part, allowed, n_cand)
         else:
             n_cand = max(k, self.params.candidate_count(allowed.size))
             if method == "band-dtw":
@@ -407,7 +456,7 @@ class LibraryIndex:
                 if method != "band-dtw"
                 else cand_ids
             )
-            reranked = self._dtw(code, top)
+            reranked = self._dtw(code, top, part)
             order = np.argsort(reranked, kind="stable")[:k]
             final_ids, scores = top[order], reranked[order]
         t3 = time.perf_counter()

@@ -15,9 +15,10 @@ from typing import Any, Literal
 
 import numpy as np
 
+from indexer.body import parse_body
 from indexer.dtw import dtw_distances
 from indexer.encoder import PyramidEncoder
-from indexer.engine import Ranker, RankingParams, RetrievalModel
+from indexer.engine import BodyQuery, Ranker, RankingParams, RetrievalModel, check_body_method
 from indexer.evaluation import (
     RetrievalReport,
     collect_scores,
@@ -83,6 +84,9 @@ class EvalSettings:
     joint_velocity_s: float = 0.0
     baselines: bool = True
     seed: int = 0
+    body: str = "whole"
+    """The part of the body queries are matched on (:mod:`indexer.body`); the baselines
+    always compare whole bodies."""
 
     @property
     def features(self) -> FrameFeatures:
@@ -189,8 +193,16 @@ def run_retrieval_eval(
         n_columns=pyramid.n_columns if pyramid else None,
     )
 
+    body = parse_body(settings.body)
+    if not body.is_whole:
+        check_body_method(settings.method)
+
     def query(i: int) -> np.ndarray:
-        return ranker.distances(model.encode(library.motions[i]), settings.method)
+        motion = library.motions[i]
+        if body.is_whole:
+            return ranker.distances(model.encode(motion), settings.method)
+        part = BodyQuery.of(model.sequences, motion, body)
+        return ranker.distances(model.encode(motion), settings.method, part=part)
 
     query(0)  # compile the numba kernels outside the timings
     scores, times = collect_scores(query, len(codes))
@@ -200,6 +212,7 @@ def run_retrieval_eval(
         "n_classes": report.n_classes,
         "protocol": report.protocol,
         "method": settings.method,
+        "body": body.name,
         **_summary(report),
         "chance_map": report.chance_map,
         "per_class_ap": report.as_dict()["per_class_ap"],

@@ -15,8 +15,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from indexer.body import Body
 from indexer.features import LEGACY_VELOCITY, FrameFeatures, VelocityFrame
-from indexer.weighted_steps import QueryReliability
+from indexer.weighted_steps import BodySteps, QueryReliability, body_metric
 from mocap_common.estimator import Estimator
 from mocap_common.model_io import load_bundle, save_bundle
 from motion.normalise import NormalisedMotion
@@ -143,6 +144,22 @@ class SequenceEncoder(Estimator):
             return None
         weights = resample(self.features.weights(motion), motion.fps, self.target_fps)
         return QueryReliability.of(weights, self.components_)
+
+    def body_steps(self, motion: NormalisedMotion, body: Body) -> BodySteps:
+        """The step cost of a query matched on a part of the body only (:mod:`indexer.body`).
+
+        The part's weights times, with ``weigh_reliability``, the query's reliability per frame.
+        """
+        frames = None
+        if self.weigh_reliability:
+            frames = resample(self.features.weights(motion), motion.fps, self.target_fps)
+        n = motion.n_frames
+        n_frames = n if n < 2 else max(2, round((n - 1) / motion.fps * self.target_fps) + 1)
+        return BodySteps.of(body.feature_weights(self.features), frames, self.components_, n_frames)
+
+    def body_root(self, body: Body) -> FloatArray:
+        """The keyframe transform of the first stage for ``body`` (:func:`body_metric`)."""
+        return body_metric(body.feature_weights(self.features), self.components_)
 
     def _weighted_projection(self, centred: FloatArray, weights: FloatArray) -> FloatArray:
         """argmin_c ||W^½ (x − Cᵀc)|| per frame, for (n, d) frames and weights; (n, k) codes.

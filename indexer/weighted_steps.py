@@ -93,3 +93,98 @@ class QueryReliability:
             basis=self.basis,
             subsequence=subsequence,
         )
+
+
+@dataclass(frozen=True)
+class BodySteps:
+    """A step cost on a part of the body only (:mod:`indexer.body`), against stored sequences.
+
+    The cost between a query frame a and a library frame b is Σ_{d ∈ B} v_d ((Cᵀ(a − b))_d)²
+    over the features B of the part, with v the part's weight times the query's reliability
+    in that frame: the codes themselves weigh 0, their reconstruction on B carries the cost.
+
+    Attributes
+    ----------
+    basis : ndarray of shape (n_components, u)
+        The columns of the PCA components for the part's features B.
+    weights : ndarray of shape (n_frames, u)
+        v per query frame and feature of B.
+    """
+
+    basis: FloatArray
+    weights: FloatArray
+
+    @classmethod
+    def of(
+        cls,
+        body_weights: FloatArray,
+        frame_weights: FloatArray | None,
+        components: FloatArray,
+        n_frames: int,
+    ) -> BodySteps:
+        """From the part's feature weights (n_features,), the query's reliability per frame
+        (n_frames, n_features; None: all measured) and the components (k, n_features)."""
+        part = np.flatnonzero(body_weights > 0)
+        v = np.broadcast_to(body_weights[part], (n_frames, part.size))
+        if frame_weights is not None:
+            v = v * frame_weights[:, part]
+        return cls(
+            basis=np.ascontiguousarray(components[:, part], dtype=np.float64),
+            weights=np.ascontiguousarray(v, dtype=np.float64),
+        )
+
+    def extend(self, sequence: NDArray[Any]) -> FloatArray:
+        """A sequence (n, k) followed by its reconstruction on B: shape (n, k + u)."""
+        seq = np.asarray(sequence, dtype=np.float64)
+        return np.ascontiguousarray(np.concatenate([seq, seq @ self.basis], axis=1))
+
+    def step_weights(self, n_components: int) -> FloatArray:
+        """0 on the codes, v on the reconstruction: shape (n_frames, k + u)."""
+        zeros = np.zeros((self.weights.shape[0], n_components))
+        return np.ascontiguousarray(np.concatenate([zeros, self.weights], axis=1))
+
+    def distances(
+        self,
+        store: SequenceStore,
+        query: NDArray[Any],
+        rows: IntArray | None,
+        window: int,
+        *,
+        squared: bool,
+        subsequence: Subsequence | None = None,
+    ) -> FloatArray:
+        """Part-only banded DTW from ``query`` (n, k) to ``rows`` of ``store``."""
+        return store.distances_extended(
+            self.extend(query),
+            rows,
+            window,
+            squared=squared,
+            weights=self.step_weights(store.dims),
+            basis=self.basis,
+            subsequence=subsequence,
+        )
+
+
+def body_metric(body_weights: FloatArray, components: FloatArray) -> FloatArray:
+    """S (k, k) with ‖(a − b) S‖² = Σ_d w_d ((Cᵀ(a − b))_d)² for codes a, b (row vectors).
+
+    The square root of C diag(w) Cᵀ: the first stage compares embeddings (codes sampled at
+    keyframes) on the part only by multiplying each keyframe's codes by S.
+    """
+    metric = (components * body_weights[None, :]) @ components.T
+    values, vectors = np.linalg.eigh(metric)
+    root: FloatArray = (vectors * np.sqrt(np.clip(values, 0.0, None))[None, :]) @ vectors.T
+    return root
+
+
+def body_embeddings(embeddings: NDArray[Any], root: FloatArray) -> NDArray[np.float32]:
+    """Embeddings (n, T·k + 1) with each keyframe's codes multiplied by ``root`` (k, k); the
+    last dimension (log duration) unchanged."""
+    emb = np.asarray(embeddings, dtype=np.float64)
+    single = emb.ndim == 1
+    emb = emb.reshape(1, -1) if single else emb
+    k = root.shape[0]
+    frames = emb[:, :-1].reshape(emb.shape[0], -1, k) @ root
+    out = np.concatenate([frames.reshape(emb.shape[0], -1), emb[:, -1:]], axis=1)
+    out32 = np.ascontiguousarray(out, dtype=np.float32)
+    return out32[0] if single else out32

@@ -20,6 +20,7 @@ from mocap_cli.common import (
     LabelsCsvOption,
     LibraryArgument,
 )
+from mocap_cli.index import BodyOption
 from motion.normalise import Mode
 
 eval_app = typer.Typer(help="Evaluations (JSON on stdout, plots in --out).", no_args_is_help=True)
@@ -105,8 +106,11 @@ def retrieval(
             "velocity_cap_cm=null or subsequence_ratio=null (docs/retrieval.md)",
         ),
     ] = None,
+    body: BodyOption = "whole",
 ) -> None:
     """Leave-one-out retrieval over a labelled library, with baselines, as JSON."""
+    from indexer.body import parse_body
+    from indexer.engine import check_body_method
     from indexer.library import load_labelled, parse_filters
     from indexer.methods import METHODS
     from indexer.overrides import ABLATION_PARAMS
@@ -131,7 +135,10 @@ def retrieval(
         max_duration_ratio=duration_ratio or None,
         baselines=baselines,
         weigh_reliability=weigh_reliability,
+        body=body,
     )
+    if not parse_body(body).is_whole:  # a bad part fails before the library is read
+        check_body_method(method)
     settings = replace(settings, **_overrides(param, ABLATION_PARAMS))
     library = load_labelled(
         src,

@@ -21,6 +21,15 @@ from mocap_cli.common import (
     console,
 )
 
+BodyOption = Annotated[
+    str,
+    typer.Option(
+        "--body",
+        help="Match this part of the body only: whole, upper, lower, arms, legs, left-arm, "
+        "right-arm, left-leg, right-leg, or Joint=weight pairs (docs/retrieval.md)",
+    ),
+]
+
 index_app = typer.Typer(help="Build and maintain an index bundle.", no_args_is_help=True)
 
 
@@ -150,14 +159,17 @@ def search(
     max_duration: Annotated[float | None, typer.Option(help="Seconds")] = None,
     skeleton: SkeletonOption = None,
     as_json: JsonOption = False,
+    body: BodyOption = "whole",
 ) -> None:
     """The clips of the library that move most like QUERY (an AMC with its ASF skeleton)."""
+    from indexer.body import parse_body
     from indexer.catalog import ClipFilter
     from indexer.library_index import LibraryIndex, load_clip
     from indexer.methods import METHODS
 
     if method not in METHODS:
         raise typer.BadParameter(f"unknown method {method!r}; known: {', '.join(METHODS)}")
+    part = parse_body(body)
     filters = None
     if label or tag or min_duration is not None or max_duration is not None:
         filters = ClipFilter(
@@ -169,10 +181,12 @@ def search(
             k=k,
             method=method,
             filters=filters,
+            body=part,
         )
     result = {
         "query": str(query),
         "method": method,
+        "body": part.as_dict(),
         "k": k,
         "results": [h.as_dict() for h in hits],
         "timings_ms": timings,

@@ -7,6 +7,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from indexer.body import Body, parse_body
 from indexer.catalog import ClipFilter
 from indexer.library_index import Hit, LibraryIndex, load_clip
 from indexer.methods import DEFAULT_METHOD, METHODS, Method
@@ -151,17 +152,26 @@ def run_search(
     query: dict[str, Any],
     read_ms: float = 0.0,
     roots: Sequence[Path] = (),
+    body: Body | str | None = None,
 ) -> dict[str, Any]:
     """Search and shape the response body of :class:`schemas.api.SearchResponse`.
 
     ``roots``: the folders shown paths are relative to (:func:`service.paths.path_roots`).
+    ``body``: the part of the body to match (:func:`indexer.body.parse_body`); a part other
+    than the whole body is echoed as the query's ``body``.
     """
     chosen = check_method(method)
-    hits, timings = index.search(motion, k=k, method=chosen, filters=filters, exclude=exclude)
+    part = parse_body(body)
+    hits, timings = index.search(
+        motion, k=k, method=chosen, filters=filters, exclude=exclude, body=part
+    )
+    shown = {**query, "frames": motion.n_frames, "fps": motion.fps}
+    if not part.is_whole:
+        shown["body"] = part.as_dict()
     return {
         "method": chosen,
         "k": k,
-        "query": {**query, "frames": motion.n_frames, "fps": motion.fps},
+        "query": shown,
         "results": hits_out(hits, roots=roots),
         "timings_ms": {"read_ms": read_ms, **timings},
     }
@@ -178,6 +188,7 @@ def search_upload(
     limits: ReadLimits,
     roots: Sequence[Path] = (),
     skeleton: NamedBytes | None = None,
+    body: Body | str | None = None,
 ) -> dict[str, Any]:
     start = time.perf_counter()
     motion, asf = motion_from_upload(data, filename=filename, limits=limits, skeleton=skeleton)
@@ -194,6 +205,7 @@ def search_upload(
         query=query,
         read_ms=read_ms,
         roots=roots,
+        body=body,
     )
 
 
@@ -205,6 +217,7 @@ def search_similar(
     method: str | None,
     filters: ClipFilter | None,
     roots: Sequence[Path] = (),
+    body: Body | str | None = None,
 ) -> dict[str, Any]:
     """Query by example: a library clip against the rest of the library."""
     record = index.bundle.clip(clip_id)
@@ -221,6 +234,7 @@ def search_similar(
         query={"id": clip_id, "name": public_path(record.source_path, roots=roots)},
         read_ms=read_ms,
         roots=roots,
+        body=body,
     )
 
 

@@ -15,6 +15,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from indexer.body import WHOLE, Body, BodyError, parse_body
 from motion.errors import MotionError, MotionFormatError
 from motion.formats.kinect_jsonl import parse_floor, validate_frame
 from motion.gestures import GestureRecogniser
@@ -43,6 +44,8 @@ class SearchRequest:
     reason: str
     floor: list[float] | None = None
     """The floor clip plane of ``hello``, when the client sent one (frames may carry their own)."""
+    body: Body = WHOLE
+    """The part of the body to match (the ``search`` message's ``body``)."""
 
 
 @dataclass
@@ -64,6 +67,7 @@ class StreamSession:
     corrector: FrameCorrector | None = None
     k: int = 10
     method: str | None = None
+    body: Body = WHOLE
     name: str = "stream"
     skeleton: str | None = None
     floor: list[float] | None = None
@@ -137,8 +141,14 @@ class StreamSession:
         method = message.get("method", self.method)
         if method is not None and not isinstance(method, str):
             return [_error("BadMessage", "method must be a string")]
-        self.k, self.method = k, method
-        return [{"type": "search", "k": self.k, "method": self.method}]
+        body = self.body
+        if "body" in message:
+            try:
+                body = parse_body(message["body"])
+            except BodyError as exc:
+                return [_error(exc.kind, str(exc))]
+        self.k, self.method, self.body = k, method, body
+        return [{"type": "search", "k": self.k, "method": self.method, "body": self.body.name}]
 
     def _frame(self, message: Message) -> tuple[list[Message], SearchRequest | None]:
         start = time.perf_counter()
@@ -252,7 +262,7 @@ class StreamSession:
                 "are needed for a search",
             }
             return [stopped, warning], None
-        return [stopped], SearchRequest(records, self.k, self.method, reason, self.floor)
+        return [stopped], SearchRequest(records, self.k, self.method, reason, self.floor, self.body)
 
 
 def _format_error(reason: str, line: int) -> MotionFormatError:

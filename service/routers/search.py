@@ -11,6 +11,7 @@ from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import UploadFile
 
+from indexer.body import BODY_NAMES, Body, parse_body
 from indexer.methods import Method
 from schemas.api import ClipFilterIn, FramesSearchRequest, SearchResponse
 from service import search as search_service
@@ -19,6 +20,22 @@ from service.errors import BadRequestError, InvalidRequestError, UnsupportedMedi
 from service.json_body import BoundedJSONRoute
 from service.paths import path_roots
 from service.routers.common import errors, filter_params
+
+BodyQueryParam = Annotated[
+    str | None,
+    Query(
+        alias="body",
+        max_length=1000,
+        description=(
+            "Match this part of the body only (docs/retrieval.md, partial-body search): "
+            f"{', '.join(BODY_NAMES)}, or joint weights in [0, 1] such as "
+            "`HandRight=1,ElbowRight=0.5` (joints of the common skeleton, and `root_velocity`). "
+            "Default: the whole body. A bad value is a 422 (`UnknownBodyPart`, `UnknownJoint`, "
+            "`BodyWeight`, `EmptyBody`, or `BodyMethod` with an STPM or bag-of-codes method)."
+        ),
+    ),
+]
+"""The ``body`` query parameter of the search routes."""
 
 router = APIRouter(prefix="/v1", tags=["search"], route_class=BoundedJSONRoute)
 
@@ -84,7 +101,8 @@ async def _upload(
         "Send a motion file as multipart (`file`, and for an AMC file its ASF skeleton as "
         "`skeleton`) or Kinect frames as JSON "
         "(`FramesSearchRequest`). `score` is a distance: lower is more similar. Query "
-        "parameters apply to both; a JSON body's own `k`, `method` and `filters` take precedence."
+        "parameters apply to both; a JSON body's own `k`, `method` and `filters` take precedence. "
+        "`body` restricts the matching to a part of the body (`arms`, `right-arm`, …)."
     ),
 )
 async def search(
@@ -96,7 +114,9 @@ async def search(
     filters: Annotated[ClipFilterIn, Depends(filter_params)],
     k: Annotated[int, Query(ge=1, le=1000, description="Results to return")] = 20,
     method: Annotated[Method | None, Query(description="Ranking method")] = None,
+    body_part: BodyQueryParam = None,
 ) -> dict[str, Any]:
+    part = parse_body(body_part)  # a bad part is a 422 before the upload is read
     limits = search_service.query_limits(settings)
     k = min(k, settings.max_k)
     content_type = request.headers.get("content-type", "").split(";")[0].strip().lower()
@@ -114,6 +134,7 @@ async def search(
             filters=search_service.clip_filter(filters),
             limits=limits,
             roots=path_roots(settings),
+            body=part,
         )
     if content_type == "application/json":
         raw = search_service.parse_json(await request.body(), name="body")
@@ -134,6 +155,7 @@ async def search(
             filters=chosen_filters,
             limits=limits,
             roots=path_roots(settings),
+            body=part,
         )
     raise UnsupportedMediaTypeError(
         f"content type {content_type or '(none)'}: send multipart/form-data or application/json"
@@ -150,6 +172,7 @@ def _search_frames(
     filters: ClipFilterIn,
     limits: Any,
     roots: Sequence[Path],
+    body: Body,
 ) -> dict[str, Any]:
     motion = search_service.motion_from_frames(records, fps=fps, limits=limits, name="body")
     return search_service.run_search(
@@ -160,6 +183,7 @@ def _search_frames(
         filters=search_service.clip_filter(filters),
         query={"name": "frames"},
         roots=roots,
+        body=body,
     )
 
 

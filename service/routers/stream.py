@@ -214,6 +214,7 @@ def _search(index: Any, request: SearchRequest, state: AppState) -> dict[str, An
         motion=motion,
         k=request.k,
         method=request.method,
+        body=request.body,
         query={"name": "capture", "reason": request.reason},
         roots=path_roots(state.settings),
     )

@@ -223,3 +223,26 @@ def test_a_bad_model_parameter_is_a_usage_error(
     assert result.returncode == 2 and named in result.stderr and "--param" in result.stderr
     assert "Traceback" not in result.stderr
     assert not (tmp_path / "i").exists()
+
+
+def test_search_and_eval_by_a_part_of_the_body(mocap: Mocap, library: Path, tmp_path: Path) -> None:
+    index = tmp_path / "index"
+    assert mocap("index", "build", library, "--index", index).returncode == 0
+    query = library / "clap_01.bvh"
+    result = mocap("search", query, "--index", index, "-k", "3", "--body", "arms", "--json")
+    assert result.returncode == 0, result.stderr
+    found = json.loads(result.stdout)
+    assert found["body"]["name"] == "arms" and "HandRight" in found["body"]["weights"]
+    assert found["results"][0]["source_path"].endswith("clap_01.bvh")
+    weights = mocap("search", query, "--index", index, "--body", "HandLeft=1", "--json")
+    assert weights.returncode == 0, weights.stderr
+    assert json.loads(weights.stdout)["body"]["weights"] == {"HandLeft": 1.0}
+    for bad, named in (("torso", "torso"), ("Tail=1", "Tail"), ("HandLeft=7", "HandLeft")):
+        failed = mocap("search", query, "--index", index, "--body", bad)
+        assert failed.returncode == 2 and named in failed.stderr, failed.stderr
+        assert "Traceback" not in failed.stderr
+    report = mocap("eval", "retrieval", library, "--body", "arms", "--no-baselines", "--json")
+    assert report.returncode == 0, report.stderr
+    assert json.loads(report.stdout)["body"] == "arms"
+    refused = mocap("eval", "retrieval", library, "--body", "arms", "--method", "stpm")
+    assert refused.returncode == 2 and "BodyMethod" in refused.stderr

@@ -27,6 +27,13 @@ EXPECTED_STATUS = {
     "DuplicateClip": 409,
     "Library": 422,
     "QueryTooShort": 422,
+    # partial-body search (indexer/body.py): a bad ``body`` is malformed input
+    "Body": 422,
+    "UnknownBodyPart": 422,
+    "UnknownJoint": 422,
+    "BodyWeight": 422,
+    "EmptyBody": 422,
+    "BodyMethod": 422,
     "TooShort": 422,
     "LimitExceeded": 413,
     "Motion": 422,

@@ -70,3 +70,52 @@ def test_unsupported_content_type_is_415(live: LiveServer) -> None:
         )
     assert response.status_code == 415
     assert response.json()["error"] == "UnsupportedMediaType"
+
+
+def test_search_by_a_part_of_the_body(live: LiveServer) -> None:
+    response = _upload(live, live.library / "clap_01.bvh", k=3, body="arms")
+    assert response.status_code == 200, response.text
+    body = response.json()
+    assert body["query"]["body"]["name"] == "arms"
+    assert set(body["query"]["body"]["weights"]) == {
+        f"{j}{s}" for j in ("Elbow", "Wrist", "Hand") for s in ("Left", "Right")
+    }
+    assert body["results"][0]["source_path"].endswith("clap_01.bvh")
+    weights = _upload(live, live.library / "clap_01.bvh", k=3, body="HandRight=1,HandLeft=0.5")
+    assert weights.status_code == 200, weights.text
+    assert weights.json()["query"]["body"]["weights"] == {"HandLeft": 0.5, "HandRight": 1.0}
+    whole = _upload(live, live.library / "clap_01.bvh", k=3, body="whole").json()
+    plain = _upload(live, live.library / "clap_01.bvh", k=3).json()
+    assert "body" not in whole["query"]
+    assert [(r["id"], r["score"]) for r in whole["results"]] == [
+        (r["id"], r["score"]) for r in plain["results"]
+    ]
+    records = kinect_records(live.library / "squat_01.bvh")
+    with live.client("search") as client:
+        frames = client.post("/v1/search", params={"body": "legs"}, json={"frames": records})
+    assert frames.status_code == 200, frames.text
+    assert frames.json()["query"]["body"]["name"] == "legs"
+    assert frames.json()["results"][0]["label"] == "squat"
+
+
+def test_bad_body_parts_are_typed_422s(live: LiveServer) -> None:
+    cases = {
+        "torso": "UnknownBodyPart",
+        "Tail=1": "UnknownJoint",
+        "HandRight=2": "BodyWeight",
+        "HandRight=0": "EmptyBody",
+    }
+    for value, kind in cases.items():
+        response = _upload(live, live.library / "clap_01.bvh", body=value)
+        assert response.status_code == 422, response.text
+        assert response.json()["error"] == kind
+        assert response.json()["detail"]
+    stpm = _upload(live, live.library / "clap_01.bvh", body="arms", method="stpm")
+    assert stpm.status_code == 422 and stpm.json()["error"] == "BodyMethod"
+    with live.client("search") as client:
+        frames = client.post(
+            "/v1/search",
+            params={"body": "wings"},
+            json={"frames": kinect_records(live.library / "squat_01.bvh")},
+        )
+    assert frames.status_code == 422 and frames.json()["error"] == "UnknownBodyPart"

@@ -113,6 +113,30 @@ def test_manual_capture_with_msgpack(live: LiveServer) -> None:
     assert stopped["frames"] == len(records) and stopped["reason"] == "client"
 
 
+def test_a_search_message_sets_the_body_part(live: LiveServer) -> None:
+    records = kinect_records(live.library / "clap_01.bvh")
+
+    async def run() -> list[Any]:
+        async with connect(_url(live)) as ws:
+            await ws.recv()
+            await ws.send(json.dumps({"type": "search", "body": "torso"}))
+            await ws.send(json.dumps({"type": "search", "body": {"HandRight": 3}}))
+            await ws.send(json.dumps({"type": "search", "k": 2, "body": "arms"}))
+            await ws.send(json.dumps({"type": "capture", "action": "start"}))
+            await _send_frames(ws, records)
+            await ws.send(json.dumps({"type": "capture", "action": "stop"}))
+            return await _receive_until(ws, "results")
+
+    got = asyncio.run(run())
+    errors = [m for m in got if m["type"] == "error"]
+    assert [e["error"] for e in errors] == ["UnknownBodyPart", "BodyWeight"]
+    settings = [m for m in got if m["type"] == "search"]
+    assert settings == [{"type": "search", "k": 2, "method": None, "body": "arms"}]
+    results = got[-1]
+    assert results["query"]["body"]["name"] == "arms"
+    assert len(results["results"]) == 2 and results["results"][0]["label"] == "clap"
+
+
 def test_bad_messages_get_errors_and_the_stream_goes_on(live: LiveServer) -> None:
     good = kinect_records(live.library / "wave_00.bvh")[:3]
 
