@@ -375,3 +375,25 @@ class SequenceStore:
             sub_most,
         )
         return out
+
+
+def warm_up() -> None:
+    """Compile the DTW kernels for the store's two element types (cached on disk by numba).
+
+    A cold compile takes seconds (5 s on this 2-core machine, 11 s under load); the server
+    runs this at start-up, off the event loop, so that its first query does not pay it.
+    """
+    query = np.zeros((4, 2))
+    for dtype in (np.float32, np.float64):
+        store = SequenceStore.from_packed(
+            np.zeros(20, dtype=dtype), np.array([0, 4, 20], dtype=np.int64), 2
+        )
+        store.distances(query, None, 1, squared=True, subsequence=Subsequence(ratio=2.0, most=4))
+        store.distances_extended(
+            np.zeros((4, 3)),
+            None,
+            1,
+            squared=True,
+            weights=np.ones((4, 3)),
+            basis=np.zeros((2, 1)),
+        )

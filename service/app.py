@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import threading
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Any
@@ -15,6 +16,7 @@ from fastapi_offline import FastAPIOffline
 from sqlalchemy.engine import Engine
 from starlette.concurrency import run_in_threadpool
 
+from indexer.band_dtw import warm_up
 from mocap_common.settings import Settings
 from mocap_db import make_engine
 from mocap_db.migrations import upgrade_database
@@ -133,6 +135,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         )
         state.enqueuer = runtime.enqueuer
         app.state.mocap = state
+        # numba compiles the DTW kernels on first use: do it now, beside the first requests
+        threading.Thread(target=warm_up, name="dtw-warm-up", daemon=True).start()
         watcher = asyncio.create_task(_watch_index(holder, settings.index_reload_s))
         try:
             yield

@@ -110,3 +110,10 @@ def test_at_most_so_many_stretches_are_compared() -> None:
     assert SequenceStore([long]).distances(a, None, 2, subsequence=sub)[0] == pytest.approx(
         expected
     )
+
+
+def test_warm_up_compiles_the_kernels_it_will_serve() -> None:
+    from indexer.band_dtw import _band_dtw_many, warm_up
+
+    warm_up()
+    assert len(_band_dtw_many.signatures) >= 2  # the float32 (mapped) and float64 stores
