@@ -34,8 +34,44 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 
+class _ExtendedSteps:
+    """What both step costs share: the query extended by its reconstruction on ``basis`` (the
+    components of some features), compared with weights that only :meth:`step_weights` sets."""
+
+    basis: FloatArray
+
+    def step_weights(self, n_components: int) -> FloatArray:
+        raise NotImplementedError
+
+    def extend(self, sequence: NDArray[Any]) -> FloatArray:
+        """A sequence (n, k) followed by its reconstruction on the basis: shape (n, k + u)."""
+        seq = np.asarray(sequence, dtype=np.float64)
+        return np.ascontiguousarray(np.concatenate([seq, seq @ self.basis], axis=1))
+
+    def distances(
+        self,
+        store: SequenceStore,
+        query: NDArray[Any],
+        rows: IntArray | None,
+        window: int,
+        *,
+        squared: bool,
+        subsequence: Subsequence | None = None,
+    ) -> FloatArray:
+        """Weighted banded DTW from ``query`` (n, k) to ``rows`` of ``store`` (all when None)."""
+        return store.distances_extended(
+            self.extend(query),
+            rows,
+            window,
+            squared=squared,
+            weights=self.step_weights(store.dims),
+            basis=self.basis,
+            subsequence=subsequence,
+        )
+
+
 @dataclass(frozen=True)
-class QueryReliability:
+class QueryReliability(_ExtendedSteps):
     """The part of a query's feature space that counts less, and by how much.
 
     Attributes
@@ -63,40 +99,14 @@ class QueryReliability:
             deficit=np.ascontiguousarray(1.0 - weights[:, unreliable], dtype=np.float64),
         )
 
-    def extend(self, sequence: NDArray[Any]) -> FloatArray:
-        """A sequence (n, k) followed by its reconstruction on U: shape (n, k + u)."""
-        seq = np.asarray(sequence, dtype=np.float64)
-        return np.ascontiguousarray(np.concatenate([seq, seq @ self.basis], axis=1))
-
     def step_weights(self, n_components: int) -> FloatArray:
         """The weights of the extended query's dimensions, shape (n_frames, k + u)."""
         ones = np.ones((self.deficit.shape[0], n_components))
         return np.ascontiguousarray(np.concatenate([ones, -self.deficit], axis=1))
 
-    def distances(
-        self,
-        store: SequenceStore,
-        query: NDArray[Any],
-        rows: IntArray | None,
-        window: int,
-        *,
-        squared: bool,
-        subsequence: Subsequence | None = None,
-    ) -> FloatArray:
-        """Weighted banded DTW from ``query`` (n, k) to ``rows`` of ``store`` (all when None)."""
-        return store.distances_extended(
-            self.extend(query),
-            rows,
-            window,
-            squared=squared,
-            weights=self.step_weights(store.dims),
-            basis=self.basis,
-            subsequence=subsequence,
-        )
-
 
 @dataclass(frozen=True)
-class BodySteps:
+class BodySteps(_ExtendedSteps):
     """A step cost on a part of the body only (:mod:`indexer.body`), against stored sequences.
 
     The cost between a query frame a and a library frame b is Σ_{d ∈ B} v_d ((Cᵀ(a − b))_d)²
@@ -133,36 +143,10 @@ class BodySteps:
             weights=np.ascontiguousarray(v, dtype=np.float64),
         )
 
-    def extend(self, sequence: NDArray[Any]) -> FloatArray:
-        """A sequence (n, k) followed by its reconstruction on B: shape (n, k + u)."""
-        seq = np.asarray(sequence, dtype=np.float64)
-        return np.ascontiguousarray(np.concatenate([seq, seq @ self.basis], axis=1))
-
     def step_weights(self, n_components: int) -> FloatArray:
         """0 on the codes, v on the reconstruction: shape (n_frames, k + u)."""
         zeros = np.zeros((self.weights.shape[0], n_components))
         return np.ascontiguousarray(np.concatenate([zeros, self.weights], axis=1))
-
-    def distances(
-        self,
-        store: SequenceStore,
-        query: NDArray[Any],
-        rows: IntArray | None,
-        window: int,
-        *,
-        squared: bool,
-        subsequence: Subsequence | None = None,
-    ) -> FloatArray:
-        """Part-only banded DTW from ``query`` (n, k) to ``rows`` of ``store``."""
-        return store.distances_extended(
-            self.extend(query),
-            rows,
-            window,
-            squared=squared,
-            weights=self.step_weights(store.dims),
-            basis=self.basis,
-            subsequence=subsequence,
-        )
 
 
 def body_metric(body_weights: FloatArray, components: FloatArray) -> FloatArray:

@@ -42,8 +42,9 @@ def test_the_default_velocity_ignores_the_direction_of_travel(walk: NormalisedMo
 
 
 def test_a_slow_walk_keeps_most_of_the_velocity_feature(walk: NormalisedMotion) -> None:
-    speed = np.linalg.norm(np.diff(walk.root_trajectory[:, [0, 2]], axis=0), axis=1).mean()
-    assert speed * walk.fps > 60.0  # the sample walk moves at a walking pace (cm/s)
+    step_cm = np.linalg.norm(np.diff(walk.root_trajectory[:, [0, 2]], axis=0), axis=1).mean()
+    walking_pace_cm_s = step_cm * walk.fps  # of the motion itself, not a timing
+    assert walking_pace_cm_s > 60.0
     features, linear = FrameFeatures(), FrameFeatures(**LEGACY_VELOCITY)  # type: ignore[arg-type]
 
     def magnitude(f: FrameFeatures, m: NormalisedMotion) -> float:
