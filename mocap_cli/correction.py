@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
+from enum import StrEnum
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -19,6 +20,13 @@ from mocap_cli.common import (
 correction_app = typer.Typer(help="Kinect posture correction.", no_args_is_help=True)
 
 CLEAN_FORMATS = ("bvh", "trc")
+
+
+class DataTerm(StrEnum):
+    mixture = "mixture"
+    quadratic = "quadratic"
+
+
 KINECT_FORMATS = ("kinect-jsonl", "msr-action3d")
 
 
@@ -62,6 +70,15 @@ def train(
     pairs_weight: Annotated[
         int, typer.Option(min=1, max=100, help="Repeat the --pairs pairs this often in training")
     ] = 1,
+    data_term: Annotated[
+        DataTerm,
+        typer.Option(
+            "--data-term",
+            help="E_R's form: 'quadratic' (the thesis's r², issue 7; the default) or "
+            "'mixture' (issue 14: the probability that the observation is good, the sensor's "
+            "noise as unit; the noise-family recipe)",
+        ),
+    ] = DataTerm.quadratic,
 ) -> None:
     """Fit the GP prior on simulated (and/or given) pairs and choose the energy units.
 
@@ -144,6 +161,7 @@ def train(
         seed=seed,
         progress=True,
         info=info,
+        data_term=data_term.value,
         log=lambda line: err_console.print(line, highlight=False),
     )
     fitted.save(model)

@@ -28,11 +28,15 @@ def trained(mocap: Mocap, tmp_path_factory: pytest.TempPathFactory) -> tuple[Pat
     model = root / "m.npz"
     result = mocap(
         "correction", "train", *clips[:5], "--validation", clips[5], "--model", model,
-        "--n-inducing", "16", "--n-hyper", "60",
+        "--n-inducing", "16", "--n-hyper", "60", "--data-term", "mixture",
     )  # fmt: skip
     assert result.returncode == 0, result.stderr[-2000:]
     summary = json.loads(result.stdout)
     assert summary["validation_pairs"] == 2 and summary["weights"]["spatial"] == 0.6
+    # Issue 14: the mixture data term, its unit the sensor's noise; only E_T's unit is chosen.
+    assert summary["weights"]["data_term"] == "mixture"
+    assert summary["weights"]["reliability_unit_cm"] == 0.4
+    assert set(summary["validation_error_cm_by_units"]) == {"T1_R0.4", "T2_R0.4", "T4_R0.4"}
     return model, library
 
 
@@ -130,6 +134,16 @@ def test_train_on_given_pairs(
     summary = json.loads(result.stdout)
     assert summary["source"] == "pairs" and summary["pairs"] == 4
     assert summary["validation_pairs"] == 1 and model.is_file()
+    # The thesis's quadratic data term stays available, with its 3 × 3 grid of units.
+    result = mocap(
+        "correction", "train", "--pairs", pairs, "--model", model, "--data-term", "quadratic",
+        "--n-inducing", "16", "--n-hyper", "40",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr[-2000:]
+    summary = json.loads(result.stdout)
+    assert summary["weights"]["data_term"] == "quadratic"
+    assert len(summary["validation_error_cm_by_units"]) == 9
+    assert summary["reliability"] == {"length_noise_cm": 0.0}
     result = mocap("correction", "train", "--pairs", tmp_path / "none", "--model", model)
     assert result.returncode == 2 and "Pairs" in result.stderr
 

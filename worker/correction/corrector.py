@@ -17,11 +17,16 @@ axis
     y = (a μ + b p) / (a + b + c r²),   a = w_S / (2σ²),  b = w_T / u_T²,  c = w_R / u_R².
 
 A term whose weight is 0 drops out (the ablation); if every remaining coefficient is 0 the
-residual is 0. M = X + Y then gets the subject's bone lengths (estimated online from tracked
-bones of the input, or with ``lengths_from_output`` of the corrected poses) by
+residual is 0. With ``EnergyWeights.data_term="mixture"`` (issue 14) r² in c is replaced by
+γ, the posterior probability that the joint's observation is good (:func:`inlier_probability`:
+good = off by the sensor's noise u_R, with prior probability r; bad = off by ``outlier_cm``),
+and the bone-length projection moves each joint by 1 − γ instead of 1 − r (r² in c is the
+thesis's form, "quadratic"). M = X + Y then gets the subject's bone lengths (estimated online
+from tracked bones of the input, or with ``lengths_from_output`` of the corrected poses) by
 :func:`project_lengths`, which moves the less reliable end of each bone (not part of the thesis;
 ``length_iterations=0`` switches it off), and is mapped back out of the body frame (rotation and
-root translation undone, an exact rigid map) to camera-space metres.
+root translation undone, an exact rigid map) to camera-space metres. With ``floor_from_input``
+(the default) no foot or ankle then ends lower than the lowest one the sensor reported.
 
 Robustness: joints that are NaN, exactly (0, 0, 0) or not tracked are *missing*; they are filled
 before normalisation (from the previous reconstruction, carried with the root; at the start of a
@@ -91,6 +96,13 @@ class EnergyWeights:
     reliability: float = 0.2
     temporal_unit_cm: float = 4.0
     reliability_unit_cm: float = 1.0
+    data_term: str = "quadratic"
+    """``"quadratic"``: E_R weighs each joint by r² (the thesis; issue-7 models).
+    ``"mixture"`` (issue 14, ``--data-term mixture``): by the posterior probability that the
+    observation is good (:func:`inlier_probability`), with ``reliability_unit_cm`` the sensor's
+    noise; the bone-length projection then moves each joint by 1 − that probability."""
+    outlier_cm: float = 15.0
+    """Spread of a bad observation (per axis, cm) in the ``"mixture"`` data term."""
 
     def only(self, terms: tuple[str, ...]) -> EnergyWeights:
         """These weights with every term not in ``terms`` switched off."""
@@ -101,7 +113,7 @@ class EnergyWeights:
             reliability=self.reliability if "ER" in terms else 0.0,
         )
 
-    def as_dict(self) -> dict[str, float]:
+    def as_dict(self) -> dict[str, Any]:
         return asdict(self)
 
 
@@ -163,6 +175,9 @@ class CorrectorSettings:
     """Do no harm (issue 14, off by default): a joint the sensor tracks with reliability ≥
     ``well_tracked`` is moved at most this far from its observation (cm)."""
     well_tracked: float = 0.9
+    floor_from_input: bool = True
+    """Do no harm at the floor: no corrected foot or ankle ends lower (camera y) than the lowest
+    foot or ankle the sensor reported in that frame."""
 
 
 def reacquire_gain(since_seen: NDArray[np.integer], frames: int, ramp: bool) -> FloatArray:
@@ -245,6 +260,8 @@ LEG_PAIRS = np.array(
     [(_L[f"{p}Left"], _L[f"{p}Right"]) for p in ("Knee", "Ankle", "Foot")], dtype=np.intp
 )
 """The joints a Kinect leg swap exchanges: (left, right) knees, ankles and feet."""
+FEET = np.array([_L[n] for n in ("FootLeft", "FootRight", "AnkleLeft", "AnkleRight")])
+"""The joints whose height the floor checks read."""
 
 
 def legs_crossed(cm: FloatArray, present: NDArray[np.bool_], margin_cm: float) -> int:
@@ -320,6 +337,27 @@ def joint_confidence(reliability: FloatArray, prior_sd_cm: FloatArray | None) ->
         return np.asarray(reliability, dtype=np.float64)
     # Few numpy calls: this runs on every frame of a stream.
     return np.asarray(reliability + (1.0 - reliability) / (1.0 + prior_sd_cm / CONFIDENCE_SD_CM))
+
+
+def inlier_probability(
+    reliability: FloatArray, mu: FloatArray, var: FloatArray, noise_cm: float, outlier_cm: float
+) -> FloatArray:
+    """Posterior probability that each joint's observation is good, shape (20,).
+
+    The observation is good (off by the sensor's noise, sd ``noise_cm`` per axis) with prior
+    probability ``reliability``, otherwise off by a broad error (sd ``outlier_cm``). The spatial
+    prior says the residual truth − observation is N(μ, σ²) per axis, so the observed residual
+    0 has likelihood N(0; μ, σ² + s²) under each hypothesis (s the noise or outlier sd); Bayes
+    gives the probability of *good*.
+    """
+    r = np.clip(reliability, 0.0, 1.0)
+    good_var = var + noise_cm**2
+    bad_var = var + outlier_cm**2
+    log_good = -0.5 * (mu * mu / good_var + np.log(good_var)).sum(axis=1)
+    log_bad = -0.5 * (mu * mu / bad_var + np.log(bad_var)).sum(axis=1)
+    diff = np.clip(log_bad - log_good, -50.0, 50.0)
+    odds = np.where(r > 0, (1.0 - r) / np.maximum(r, 1e-12), np.inf) * np.exp(diff)
+    return np.asarray(np.where(r > 0, 1.0 / (1.0 + odds), 0.0))
 
 
 def fill_missing(
@@ -488,6 +526,7 @@ class PostureCorrector:
             back = (states == 2) & (self._prev_states < 2)
             self._since_seen = np.where(back, 0, self._since_seen + 1)
         self._prev_states = states
+        self._inlier: FloatArray | None = None
         y = self._residual(
             body, retarget(body), prior_states(states, missing), yaw, root, r, timestamp
         )
@@ -497,8 +536,16 @@ class PostureCorrector:
             if self.settings.lengths_from_output:
                 self._out_lengths.update(bone_lengths(m_b)[0], self._length_weight)
                 target = self._out_lengths
-            m_b = project_lengths(m_b, target.lengths(), 1.0 - r, self.settings.length_iterations)
+            # With the mixture data term a joint's trust is the probability that its
+            # observation is good; the thesis's form uses the reliability.
+            trust = r if self._inlier is None else self._inlier
+            m_b = project_lengths(
+                m_b, target.lengths(), 1.0 - trust, self.settings.length_iterations
+            )
         out_cm = from_body(m_b, yaw, root)[0]
+        if self.settings.floor_from_input and present[FEET].any():
+            lowest = float(cm[FEET[present[FEET]], 1].min())
+            out_cm[FEET, 1] = np.maximum(out_cm[FEET, 1], lowest)
         if self.settings.max_move_tracked_cm is not None:
             well = present & (states == 2) & (r >= self.settings.well_tracked)
             move = out_cm - cm
@@ -527,31 +574,39 @@ class PostureCorrector:
         timestamp: float,
     ) -> FloatArray:
         w = self.weights
+        st = self.settings
         num = np.zeros((1, skeleton.N_JOINTS, 3))
         den = np.zeros((1, skeleton.N_JOINTS, 3))
+        mu = var = None
         if w.spatial > 0:
             mu, var = self.prior.predict(features(x_n, states[None], sensor_direction(yaw, root)))
             self._prior_sd = np.sqrt(var[0].mean(axis=1))  # rms over the axes, cm
             a = w.spatial / (2.0 * np.maximum(var, 1e-6))
             num += a * mu
             den += a
+        if w.reliability > 0:
+            if w.data_term == "mixture" and mu is not None and var is not None:
+                share = inlier_probability(r, mu[0], var[0], w.reliability_unit_cm, w.outlier_cm)
+                self._inlier = share
+            else:
+                share = r**2
+            den += (w.reliability / w.reliability_unit_cm**2) * share[None, :, None]
         if w.temporal > 0 and len(self._history) == 2:
             (m2, t2), (m1, t1) = self._history
             step, prev_step = timestamp - t1, t1 - t2
             ratio = step / prev_step if prev_step > 1e-9 else 1.0
-            ratio = float(np.clip(ratio, 0.0, self.settings.extrapolation_limit))
+            ratio = float(np.clip(ratio, 0.0, st.extrapolation_limit))
             target_world = m1 + ratio * (m1 - m2)
             target = rotate_yaw((target_world - root[:, None, :]), -yaw)
             b = np.full((1, skeleton.N_JOINTS, 1), w.temporal / w.temporal_unit_cm**2)
-            if self.settings.reacquire_frames > 0:
+            if st.reacquire_frames > 0:
                 # A joint just re-acquired by the sensor: its history is a reconstruction, and
                 # constant velocity from it to the observation does not hold at first.
-                s = self.settings
-                b[0, :, 0] *= reacquire_gain(self._since_seen, s.reacquire_frames, s.reacquire_ramp)
+                b[0, :, 0] *= reacquire_gain(
+                    self._since_seen, st.reacquire_frames, st.reacquire_ramp
+                )
             num += b * (target - body)
             den += b
-        if w.reliability > 0:
-            den += (w.reliability / w.reliability_unit_cm**2) * (r**2)[None, :, None]
         safe = den > 1e-12
         return np.asarray(np.where(safe, num / np.where(safe, den, 1.0), 0.0))
 

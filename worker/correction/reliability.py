@@ -8,7 +8,9 @@ Three cues, each in [0, 1], computed causally (only the current and earlier fram
   ``r_b = 1 − g (1 − cos) / 2``. Jitter of a joint at rest therefore costs nothing.
 - **kinematics** ``r_k``: for every bone at the joint whose other end is present, the relative
   change ``δ = |L − L_ref| / L_ref`` of its length against the subject's running bone length
-  (:class:`BoneLengthTracker`) scores ``exp(−½ (δ / length_tolerance)²)``; the joint takes the
+  (:class:`BoneLengthTracker`) scores ``exp(−½ (δ / length_tolerance)²)`` (with
+  ``length_noise_cm``, the tolerance has that absolute floor: ``hypot(tol · L_ref, noise)``
+  against the change ``|L − L_ref|``); the joint takes the
   worst of its bones (1 when no reference exists yet). A bone whose other end has a lower
   tracking-state score (inferred against tracked) is not held against the joint
   (``blame_less_trusted``): the wrong length is the less trusted end's doing.
@@ -66,6 +68,10 @@ class ReliabilityConfig:
     length_tolerance: float = 0.1
     skip_state_changes: bool = True
     blame_less_trusted: bool = True
+    length_noise_cm: float = 0.0
+    """Absolute floor of the length tolerance (cm): the tolerance is
+    ``hypot(length_tolerance · L_ref, length_noise_cm)``, so a short bone is not blamed for the
+    sensor's noise (issue 14; 0 = the relative tolerance alone, as in issue 7)."""
 
 
 class BoneLengthTracker:
@@ -198,8 +204,10 @@ class ReliabilityEstimator:
         length = np.linalg.norm(bones, axis=1)
         both = present[CHILD_IDX] & present[PARENT_IDX] & np.isfinite(reference)
         if both.any():
-            dev = np.abs(length - reference) / np.where(both, reference, 1.0)
-            score = np.where(both, np.exp(-0.5 * (dev / cfg.length_tolerance) ** 2), 1.0)
+            ref = np.where(both, reference, 1.0)
+            tol = np.sqrt((cfg.length_tolerance * ref) ** 2 + cfg.length_noise_cm**2)
+            dev = np.abs(length - reference) / tol
+            score = np.where(both, np.exp(-0.5 * dev**2), 1.0)
             per_joint = np.where(INCIDENT, score[None, :], 1.0)
             if cfg.blame_less_trusted:
                 # A bone whose other end the sensor trusts less (inferred against tracked) is

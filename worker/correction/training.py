@@ -7,9 +7,11 @@ Pairs come from :func:`simulate_pairs` (clean clips through the simulator) or fr
 
 Training: the GP learns, per joint, the residual between the retargeted truth and the gap-filled,
 normalised Kinect frame, both in the Kinect frame's body frame (:func:`pair_features`). The
-length units of the energy's temporal and reliability terms are then chosen from
-``TEMPORAL_UNITS`` × ``RELIABILITY_UNITS`` by the mean corrected error on validation pairs
-(clips held out from the training clips).
+length units of the energy's temporal and reliability terms are then chosen by the mean
+corrected error on validation pairs (clips held out from the training clips): with the mixture
+data term (issue 14; ``data_term="mixture"``) u_R is the sensor's measured noise and only u_T
+is chosen, from ``MIXTURE_TEMPORAL_UNITS``; with the thesis's quadratic one (the default) from
+``TEMPORAL_UNITS`` × ``RELIABILITY_UNITS``.
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ from worker.correction.frames import (
 )
 from worker.correction.gp import SparseGPPrior
 from worker.correction.model import CorrectionModel
+from worker.correction.reliability import ReliabilityConfig
 from worker.correction.simulator import (
     Camera,
     SimulatedRecording,
@@ -54,6 +57,17 @@ from worker.correction.simulator import (
 
 TEMPORAL_UNITS: tuple[float, ...] = (4.0, 8.0, 16.0)
 RELIABILITY_UNITS: tuple[float, ...] = (1.0, 2.0, 4.0)
+"""The grids of the thesis's quadratic data term (``data_term="quadratic"``, issue 7)."""
+SENSOR_NOISE_CM = 0.4
+"""Kinect v1's noise per axis (cm): the still-joint residual std measured on all 567 MSR
+Action3D recordings, 0.348 / 0.356 / 0.397 (x / y / z; docs/correction.md). The mixture data
+term's unit; not chosen by validation."""
+MIXTURE_TEMPORAL_UNITS: tuple[float, ...] = (1.0, 2.0, 4.0)
+"""Candidate E_T units beside the mixture data term (its unit is 10–40× smaller than the
+quadratic grid's, so E_T's grid moves down with it)."""
+LENGTH_NOISE_CM = float(2.0 * np.sqrt(2.0) * SENSOR_NOISE_CM)
+"""Absolute floor of the kinematic cue's tolerance: two sd of a bone length measured between
+two joints that each carry the sensor's noise (≈ 1.13 cm)."""
 KINECT_SUFFIX = ".kinect.jsonl"
 TRUTH_SUFFIX = ".truth.jsonl"
 
@@ -310,8 +324,9 @@ def train_model(
     n_inducing: int = 128,
     n_hyper: int = 600,
     weights: EnergyWeights | None = None,
-    temporal_units: Sequence[float] = TEMPORAL_UNITS,
-    reliability_units: Sequence[float] = RELIABILITY_UNITS,
+    temporal_units: Sequence[float] | None = None,
+    reliability_units: Sequence[float] | None = None,
+    data_term: str = "quadratic",
     seed: int = 0,
     progress: bool = False,
     info: dict[str, Any] | None = None,
@@ -327,8 +342,14 @@ def train_model(
     n_inducing, n_hyper : int
         See :class:`~worker.correction.gp.SparseGPPrior`.
     weights : EnergyWeights, optional
-    temporal_units, reliability_units : sequence of float
+    temporal_units, reliability_units : sequence of float, optional
         Candidate values of ``temporal_unit_cm`` and ``reliability_unit_cm`` (every pair tried).
+        Defaults: for ``data_term="mixture"`` :data:`MIXTURE_TEMPORAL_UNITS` × the sensor's
+        noise :data:`SENSOR_NOISE_CM` alone; for ``"quadratic"`` :data:`TEMPORAL_UNITS` ×
+        :data:`RELIABILITY_UNITS`.
+    data_term : {"mixture", "quadratic"}
+        E_R's form (:class:`~worker.correction.corrector.EnergyWeights`). With ``"mixture"``
+        the kinematic cue also gets the absolute tolerance floor :data:`LENGTH_NOISE_CM`.
     info : dict, optional
         Extra provenance stored in the model (sources, split).
 
@@ -352,8 +373,17 @@ def train_model(
     prior = SparseGPPrior(
         n_inducing=n_inducing, n_hyper=n_hyper, random_state=seed, progress=progress
     ).fit(X, Y)
-    base = weights or EnergyWeights()
-    model = CorrectionModel(prior, base)
+    mixture = data_term == "mixture"
+    if temporal_units is None:
+        temporal_units = MIXTURE_TEMPORAL_UNITS if mixture else TEMPORAL_UNITS
+    base = replace(weights or EnergyWeights(), data_term=data_term)
+    if reliability_units is None:
+        reliability_units = (SENSOR_NOISE_CM,) if mixture else RELIABILITY_UNITS
+        if mixture:
+            # The data term's unit is the sensor's noise, with or without validation pairs.
+            base = replace(base, reliability_unit_cm=SENSOR_NOISE_CM)
+    reliability = ReliabilityConfig(length_noise_cm=float(LENGTH_NOISE_CM) if mixture else 0.0)
+    model = CorrectionModel(prior, base, reliability)
     scores: dict[str, float] = {}
     if validation:
         grid = [(ut, ur) for ut in temporal_units for ur in reliability_units]
@@ -374,5 +404,6 @@ def train_model(
         "validation_pairs": len(validation),
         "validation_error_cm_by_units": scores,
         "weights": model.weights.as_dict(),
+        "reliability": {"length_noise_cm": round(reliability.length_noise_cm, 4)},
     }
     return model

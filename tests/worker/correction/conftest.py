@@ -18,4 +18,4 @@ def train_pairs() -> list[SimulatedRecording]:
 @pytest.fixture(scope="session")
 def small_model(train_pairs: list[SimulatedRecording]) -> CorrectionModel:
     """A small model fitted on generated motions (fast; not for accuracy claims)."""
-    return train_model(train_pairs, n_inducing=16, n_hyper=40, seed=0)
+    return train_model(train_pairs, n_inducing=16, n_hyper=40, seed=0, data_term="mixture")

@@ -6,6 +6,7 @@ import numpy as np
 
 from motion import skeleton
 from worker.correction.corrector import (
+    CorrectedFrame,
     CorrectorSettings,
     EnergyWeights,
     PostureCorrector,
@@ -17,7 +18,7 @@ from worker.correction.model import CorrectionModel
 from worker.correction.simulator import SimulatedRecording
 
 
-def _frames(corrector: PostureCorrector, pair: SimulatedRecording) -> list:
+def _frames(corrector: PostureCorrector, pair: SimulatedRecording) -> list[CorrectedFrame]:
     return [
         corrector.correct_frame(pair.kinect[t], pair.tracking[t], pair.timestamps[t])
         for t in range(pair.n_frames)
@@ -214,3 +215,73 @@ def test_do_no_harm_cap_bounds_how_far_well_tracked_joints_move(
     assert well.any() and moved[well].max() <= 1.0 + 1e-6
     free = small_model.corrector().correct_sequence(pair.kinect, pair.tracking, pair.timestamps)
     assert (np.linalg.norm(free.positions - pair.kinect, axis=-1) * 100.0)[well].max() > 1.0
+
+
+def test_inlier_probability_is_the_posterior_that_the_observation_is_good() -> None:
+    from worker.correction.corrector import inlier_probability
+
+    r = np.linspace(0.0, 1.0, 20)
+    var = np.full((20, 3), 4.0)
+    near = inlier_probability(r, np.zeros((20, 3)), var, 0.4, 15.0)
+    far = inlier_probability(r, np.full((20, 3), 10.0), var, 0.4, 15.0)
+    # Certain cues stay certain; otherwise the prior's agreement raises it, disagreement lowers.
+    assert near[0] == 0.0 and far[0] == 0.0 and near[-1] == 1.0 and far[-1] == 1.0
+    assert (near[1:-1] > r[1:-1]).all() and (far[1:-1] < r[1:-1]).all()
+    # One joint by hand: Bayes with N(0; mu, var + s^2) under each hypothesis.
+    mu = np.array([3.0, -1.0, 2.0])
+
+    def density(s: float) -> float:
+        v = 4.0 + s**2
+        return float(np.prod(np.exp(-0.5 * mu**2 / v) / np.sqrt(2 * np.pi * v)))
+
+    expected = 0.3 * density(0.4) / (0.3 * density(0.4) + 0.7 * density(15.0))
+    got = inlier_probability(np.array([0.3]), mu[None], np.full((1, 3), 4.0), 0.4, 15.0)
+    np.testing.assert_allclose(got, [expected], rtol=1e-9)
+
+
+def test_the_mixture_data_term_keeps_well_tracked_joints_nearer_their_observation(
+    small_model: CorrectionModel, train_pairs: list[SimulatedRecording]
+) -> None:
+    from dataclasses import replace
+
+    from worker.correction.training import SENSOR_NOISE_CM
+
+    assert small_model.weights.data_term == "mixture"
+    assert small_model.weights.reliability_unit_cm == SENSOR_NOISE_CM
+    # The thesis's quadratic E_R with a unit as the silhouette validation chose it (4 cm).
+    quadratic = CorrectionModel(
+        small_model.prior,
+        replace(small_model.weights, data_term="quadratic", reliability_unit_cm=4.0),
+        small_model.reliability,
+    )
+    pair = train_pairs[3]
+    moved = []
+    for model in (small_model, quadratic):
+        out = model.corrector().correct_sequence(pair.kinect, pair.tracking, pair.timestamps)
+        live = np.array([s == "corrected" for s in out.status])[:, None]
+        well = live & (pair.tracking == 2) & (out.reliability >= 0.9)
+        assert well.sum() > 500
+        moved.append(np.median(np.linalg.norm(out.positions - pair.kinect, axis=-1)[well]) * 100)
+    assert moved[0] < 0.8 * moved[1], moved
+    assert moved[0] <= 2 * SENSOR_NOISE_CM, moved
+
+
+def test_no_corrected_foot_ends_below_the_lowest_foot_the_sensor_saw(
+    small_model: CorrectionModel, train_pairs: list[SimulatedRecording]
+) -> None:
+    from worker.correction.corrector import FEET
+
+    def lowest_gap(settings: CorrectorSettings, pair: SimulatedRecording) -> float:
+        out = small_model.corrector(settings=settings).correct_sequence(
+            pair.kinect, pair.tracking, pair.timestamps
+        )
+        present = ~missing_mask(pair.kinect, pair.tracking)[:, FEET]
+        live = np.array([s == "corrected" for s in out.status]) & present.any(axis=1)
+        raw_y = np.where(present, pair.kinect[:, FEET, 1], np.inf).min(axis=1)
+        return float((out.positions[:, FEET, 1].min(axis=1) - raw_y)[live].min())
+
+    assert CorrectorSettings().floor_from_input
+    gaps_on = [lowest_gap(CorrectorSettings(), p) for p in train_pairs]
+    gaps_off = [lowest_gap(CorrectorSettings(floor_from_input=False), p) for p in train_pairs]
+    assert min(gaps_on) >= -1e-9
+    assert min(gaps_off) < -0.005  # without the rule some foot is put more than 5 mm lower

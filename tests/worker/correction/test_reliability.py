@@ -18,7 +18,7 @@ HAND = skeleton.INDEX["HandRight"]
 
 
 def _reference(pose: np.ndarray) -> np.ndarray:
-    return bone_lengths(pose[None])[0]
+    return np.asarray(bone_lengths(pose[None])[0])
 
 
 def test_tracking_state_sets_the_ceiling_and_missing_is_zero() -> None:
@@ -85,6 +85,21 @@ def test_a_bone_to_an_inferred_joint_is_that_joint_s_fault() -> None:
     assert r[wrist] == 1.0 and r[HAND] < 0.1
     blamed = ReliabilityEstimator(ReliabilityConfig(blame_less_trusted=False))
     assert blamed(stretched, ALL, states, 0.0, ref)[wrist] < 0.7
+
+
+def test_the_length_tolerance_has_an_absolute_floor_for_short_bones() -> None:
+    pose = skeleton.rest_pose()
+    ref = _reference(pose)
+    hip = skeleton.INDEX["HipLeft"]
+    moved = pose.copy()
+    # 1 cm along the short HipCenter-HipLeft bone: the sensor's noise, not a broken bone.
+    centre = pose[skeleton.INDEX["HipCenter"]]
+    moved[hip] += (pose[hip] - centre) / np.linalg.norm(pose[hip] - centre)
+    relative = ReliabilityEstimator()(moved, ALL, TRACKED, 0.0, ref)
+    floored = ReliabilityEstimator(ReliabilityConfig(length_noise_cm=1.13))(
+        moved, ALL, TRACKED, 0.0, ref
+    )
+    assert relative[hip] < 0.65 and floored[hip] > 0.75
 
 
 def test_bone_length_tracker_pools_left_and_right_and_rejects_outliers() -> None:
