@@ -110,7 +110,11 @@ class UnitSpec:
             lag2 = np.concatenate([self.own, self.vel])
             if phase_weight > 0:
                 n_other = lag1.size + lag2.size
-                repeats = max(1, round(phase_weight / (1.0 - phase_weight) * n_other / 2))
+                # Each harmonic's (cos, sin) adds 1 to the clock's squared norm; tempo aside.
+                harmonics = max(1, (self.phase.size - 1) // 2)
+                repeats = max(
+                    1, round(phase_weight / (1.0 - phase_weight) * n_other / (2 * harmonics))
+                )
                 lag1 = np.concatenate([lag1, np.tile(self.phase, repeats)])
             return lag1, lag2
         if stage == 3:
@@ -118,14 +122,16 @@ class UnitSpec:
         return self.own, empty
 
 
-def _layout(s: Structure) -> tuple[int, list[UnitSpec]]:
+def _layout(s: Structure, harmonics: int = 1) -> tuple[int, list[UnitSpec]]:
+    """The frame vector's width and the units; the clock's ``harmonics`` set its columns
+    (``cos kφ, sin kφ`` for k = 1…harmonics, then the tempo)."""
     jm = s.n_modelled
     rp = 6 * jm + np.arange(4)
     rm = 6 * jm + 4 + np.arange(3)
     partition_roots = [k for k in range(jm) if not s.ancestors[k]]
     roots_scf = np.concatenate([3 * k + np.arange(3) for k in partition_roots]).astype(np.int64)
     heading = np.array([6 * jm + 7], dtype=np.int64)
-    phase = np.array([6 * jm + 8, 6 * jm + 9, 6 * jm + 10], dtype=np.int64)
+    phase = 6 * jm + 8 + np.arange(2 * harmonics + 1, dtype=np.int64)
     none = np.zeros(0, np.int64)
     units = [
         UnitSpec("root_pose", rp, rp, none, rm, roots_scf, heading, phase),
@@ -151,7 +157,17 @@ def _layout(s: Structure) -> tuple[int, list[UnitSpec]]:
                 phase,
             )
         )
-    return 6 * jm + 11, units
+    return 6 * jm + 9 + 2 * harmonics, units
+
+
+def _clock_columns(angle: FloatArray, tempo: float, harmonics: int) -> FloatArray:
+    """The clock's columns for phase angles ``angle`` (n,): ``cos kφ, sin kφ`` for
+    k = 1…``harmonics``, then the tempo (rad/frame). Shape (n, 2·harmonics + 1)."""
+    cols = []
+    for k in range(1, harmonics + 1):
+        cols += [np.cos(k * angle), np.sin(k * angle)]
+    cols.append(np.full(angle.size, tempo))
+    return np.stack(cols, axis=1)
 
 
 def gait_phase(frames: list[FloatArray], cols: IntArray) -> tuple[FloatArray, FloatArray]:
@@ -438,6 +454,10 @@ class MotionSynthesisModel(Estimator):
     phase_weight : float
         Share of the squared input distance of every t > 3 conditional carried by the gait-phase
         clock ``(cos, sin, tempo)`` (0: no clock; see :func:`gait_phase` and docs/synthesis.md).
+    phase_harmonics : int
+        Harmonics of the clock's phase among the inputs (``cos kφ, sin kφ``, k = 1…H): a gait's
+        pelvis and feet move at two and three times the stride rate, which a smooth function
+        of ``(cos φ, sin φ)`` alone does not reach.
     accept_margin : float
         Relative widening of the training clips' range of 1-s window root speeds within which a
         sampled variant's window speeds must lie (see the module docstring).
@@ -526,6 +546,7 @@ class MotionSynthesisModel(Estimator):
         inducing: str = "kmeans++",
         n_restarts: int = 1,
         phase_weight: float = 0.25,
+        phase_harmonics: int = 1,
         accept_margin: float = 0.1,
         accept_retries: int = 5,
         accept_pace_margin: float = 0.03,
@@ -535,7 +556,11 @@ class MotionSynthesisModel(Estimator):
         foot_smooth_frames: float = 3.0,
         foot_ik: bool = True,
         foot_ik_smooth_frames: float = 3.0,
-        smoothness_candidates: tuple[tuple[float, float], ...] | None = ((2.0, 0.0), (0.0, 2.0)),
+        smoothness_candidates: tuple[tuple[float, float], ...] | None = (
+            (2.0, 0.0),
+            (0.0, 1.5),
+            (0.0, 2.0),
+        ),
         calibration_variants: int = 4,
         random_state: int = 0,
     ) -> None:
@@ -552,6 +577,7 @@ class MotionSynthesisModel(Estimator):
         self.accept_margin = accept_margin
         self.n_restarts = n_restarts
         self.phase_weight = phase_weight
+        self.phase_harmonics = phase_harmonics
         self.accept_retries = accept_retries
         self.n_latent = n_latent
         self.exact_max = exact_max
@@ -619,7 +645,7 @@ class MotionSynthesisModel(Estimator):
         for note in self.training_notes_:
             log.warning("%s", note)
         s = build_structure(clip_list, label)
-        width, units = _layout(s)
+        width, units = _layout(s, self.phase_harmonics)
         data: list[FrameData] = [represent(c, s) for c in clip_list]
         frames = [d.frame_vectors() for d in data]
         scf_cols = np.arange(3 * s.n_modelled, dtype=np.int64)
@@ -638,7 +664,7 @@ class MotionSynthesisModel(Estimator):
         self.phase_start_ = offset + tempo * np.asarray(starts, dtype=np.float64)
         for k, f in enumerate(frames):
             angle = offset[k] + tempo[k] * np.arange(f.shape[0])
-            clock = np.stack([np.cos(angle), np.sin(angle), np.full(angle.size, tempo[k])], 1)
+            clock = _clock_columns(angle, tempo[k], self.phase_harmonics)
             frames[k] = np.concatenate([f, clock], axis=1)
         return s, units, width, starts, frames
 
@@ -712,8 +738,9 @@ class MotionSynthesisModel(Estimator):
         """Choose ``(noise_frames_, smooth_frames_)`` among ``smoothness_candidates`` by the jerk
         of a few sampled variants against the training clips' (label-free, like the acceptance
         test). Correlated innovations without blending keep a run's sharpness (jerk ratio 1.14
-        against 0.64 blended, run_normal seed 0), white noise blended over 2 frames suits a walk
-        (0.90 against 1.45; docs/synthesis.md, issue 16)."""
+        against 0.64 blended, run_normal seed 0), white noise blended over 2 frames suited a walk
+        (0.90 against 1.45; docs/synthesis.md, issue 16); with the clock's harmonics a walk
+        needs less blending (σ 1.5: jerk 1.01), and σ 2 halves its third harmonic."""
         self.noise_frames_, self.smooth_frames_ = self.noise_frames, self.smooth_frames
         candidates = list(self.smoothness_candidates or [])
         if len(candidates) < 2 or self.calibration_variants <= 0:
@@ -911,9 +938,8 @@ class MotionSynthesisModel(Estimator):
         if cycle_frames is not None and abs(rate) > 0:
             rate = math.copysign(self._loop_rate(abs(rate), cycle_frames), rate)
         angle = self.phase_start_[rng.integers(tempo.size)] + rate * np.arange(n_frames)
-        frames[:, width - 3] = np.cos(angle)
-        frames[:, width - 2] = np.sin(angle)
-        frames[:, width - 1] = rate
+        clock = _clock_columns(angle, rate, self.phase_harmonics)
+        frames[:, width - clock.shape[1] :] = clock
 
     def _loop_rate(self, rate: float, cycle_frames: int) -> float:
         """The tempo (rad/frame, positive) with a whole number of cycles in ``cycle_frames``
@@ -1413,10 +1439,11 @@ class MotionSynthesisModel(Estimator):
             raise ModelFileError("model file not found", file=path)
         try:
             meta, arrays = load_bundle(path, fmt=MODEL_FORMAT, version=MODEL_VERSION)
-            model = cls(**meta["params"])
+            # phase_harmonics is newer than the bundle version: older bundles had one.
+            model = cls(**{"phase_harmonics": 1, **meta["params"]})
             s = Structure.from_bundle(meta, arrays)
             model.structure_ = s
-            model.width_, model.units_ = _layout(s)
+            model.width_, model.units_ = _layout(s, model.phase_harmonics)
             model.models_ = {k: SLFM.from_arrays(arrays, f"m:{k}:") for k in meta["models"]}
             model.start_mean_ = {
                 k.split(":", 1)[1]: np.asarray(v, dtype=np.float64)

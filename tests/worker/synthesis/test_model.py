@@ -251,3 +251,44 @@ def test_compact_export_keeps_the_motion(model: MotionSynthesisModel) -> None:
         np.testing.assert_allclose(
             a.positions[:, a.names.index(name)], b.positions[:, b.names.index(name)], atol=1e-6
         )
+
+
+def test_clock_harmonics_add_columns_and_inputs() -> None:
+    from worker.synthesis.model import _clock_columns
+
+    angle = np.linspace(0.0, 4.0, 9)
+    one, three = _clock_columns(angle, 0.3, 1), _clock_columns(angle, 0.3, 3)
+    assert one.shape == (9, 3) and three.shape == (9, 7)
+    np.testing.assert_allclose(three[:, :2], one[:, :2])
+    np.testing.assert_allclose(three[:, 4], np.cos(3 * angle))
+    np.testing.assert_allclose(three[:, 5], np.sin(3 * angle))
+    assert np.all(three[:, -1] == 0.3)
+
+
+def test_a_bundle_without_harmonics_loads_with_one(
+    walk_clips: list[BvhClip], tmp_path: Path
+) -> None:
+    import json
+
+    first = MotionSynthesisModel(**FAST, phase_harmonics=1).fit(walk_clips)
+    path = first.save(tmp_path / "m.npz")
+    with np.load(path) as data:
+        arrays = {k: data[k] for k in data.files}
+    meta = json.loads(str(arrays["meta"]))
+    del meta["params"]["phase_harmonics"]  # as written before the parameter existed
+    arrays["meta"] = np.array(json.dumps(meta))
+    np.savez(tmp_path / "old.npz", **arrays)
+    old = MotionSynthesisModel.load(tmp_path / "old.npz")
+    assert old.phase_harmonics == 1 and old.width_ == first.width_
+    np.testing.assert_allclose(
+        old.sample(30, np.random.default_rng(2)).values,
+        first.sample(30, np.random.default_rng(2)).values,
+    )
+
+
+def test_harmonics_widen_the_frame_and_sample(walk_clips: list[BvhClip]) -> None:
+    one = MotionSynthesisModel(**FAST, phase_harmonics=1).fit(walk_clips)
+    three = MotionSynthesisModel(**FAST, phase_harmonics=3).fit(walk_clips)
+    assert three.width_ == one.width_ + 4
+    clip = three.sample(40, np.random.default_rng(0))
+    assert clip.n_frames == 40 and np.isfinite(clip.values).all()
