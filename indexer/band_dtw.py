@@ -397,3 +397,173 @@ def warm_up() -> None:
             weights=np.ones((4, 3)),
             basis=np.zeros((2, 1)),
         )
+
+
+# --------------------------------------------------------------- stretches of long clips (issue 19)
+
+
+@numba.njit(cache=True, parallel=True)
+def _stretch_tasks(
+    query: FloatArray,
+    flat: AnyFloats,
+    offsets: NDArray[np.int64],
+    tasks: NDArray[np.int64],
+    out_offsets: NDArray[np.int64],
+    window: int,
+    squared: bool,
+    weights: FloatArray,
+    basis: FloatArray,
+) -> FloatArray:  # pragma: no cover - jitted
+    """Banded DTW against stretches: task t = (row, length, first start, last start, hop).
+
+    The distances of task t are ``out[out_offsets[t]:out_offsets[t + 1]]``, one per start
+    ``first, first + hop, …`` up to and including ``last``. ``basis`` with columns: each
+    sequence is extended by ``seq @ basis`` (weighted steps, :mod:`indexer.weighted_steps`).
+    """
+    out = np.empty(out_offsets[-1])
+    dims = basis.shape[0]
+    extend = basis.shape[1] > 0
+    for t in numba.prange(tasks.shape[0]):
+        c, length, first = tasks[t, 0], tasks[t, 1], tasks[t, 2]
+        last, hop = tasks[t, 3], tasks[t, 4]
+        start, end = offsets[c], offsets[c + 1]
+        seq = flat[start:end].reshape(((end - start) // dims, dims))
+        o = out_offsets[t]
+        if extend:
+            part = _extend(seq[first : last + length], basis)
+            s = 0
+            while first + s <= last:
+                out[o] = _band_dtw(query, part[s : s + length], window, squared, weights)
+                o += 1
+                s += hop
+        else:
+            s = first
+            while s <= last:
+                out[o] = _band_dtw(query, seq[s : s + length], window, squared, weights)
+                o += 1
+                s += hop
+    return out
+
+
+def stretch_distances(
+    store: SequenceStore,
+    query: AnyFloats,
+    tasks: NDArray[np.int64],
+    window: int,
+    *,
+    squared: bool = True,
+    weights: AnyFloats | None = None,
+    basis: AnyFloats | None = None,
+) -> tuple[FloatArray, NDArray[np.int64]]:
+    """Banded DTW from ``query`` to stretches of the sequences of ``store``.
+
+    Parameters
+    ----------
+    store : SequenceStore
+    query : ndarray of shape (n, d), or (n, d + u) already extended when ``basis`` is given
+    tasks : int64 array of shape (t, 5)
+        Rows ``(sequence row, stretch length, first start, last start, hop)`` in frames; every
+        stretch must lie inside its sequence.
+    window : int
+        Band half-width in frames.
+    weights : ndarray shaped like ``query``, optional
+    basis : ndarray of shape (d, u), optional
+        Extend the library side by ``seq @ basis`` (see :meth:`SequenceStore.distances_extended`).
+
+    Returns
+    -------
+    distances : ndarray
+        All the stretches' distances, task after task.
+    offsets : int64 array of shape (t + 1,)
+        Task t's distances are ``distances[offsets[t]:offsets[t + 1]]``.
+    """
+    q = np.ascontiguousarray(query, dtype=np.float64)
+    b = (
+        np.empty((store.dims, 0))
+        if basis is None
+        else np.ascontiguousarray(basis, dtype=np.float64)
+    )
+    if q.ndim != 2 or q.shape[0] == 0 or q.shape[1] != store.dims + b.shape[1]:
+        raise ValueError(f"query must be (frames, {store.dims + b.shape[1]}), got {q.shape}")
+    t = np.ascontiguousarray(tasks, dtype=np.int64).reshape(-1, 5)
+    lengths = np.diff(store.offsets) // max(store.dims, 1)
+    if t.size and (
+        (t[:, 0] < 0).any()
+        or (t[:, 0] >= len(store)).any()
+        or (t[:, 1] < 1).any()
+        or (t[:, 2] < 0).any()
+        or (t[:, 3] < t[:, 2]).any()
+        or (t[:, 4] < 1).any()
+        or (t[:, 3] + t[:, 1] > lengths[t[:, 0]]).any()
+    ):
+        raise ValueError("a stretch task lies outside its sequence")
+    counts = (t[:, 3] - t[:, 2]) // t[:, 4] + 1 if t.size else np.zeros(0, dtype=np.int64)
+    out_offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    out: FloatArray = _stretch_tasks(
+        q,
+        store.flat,
+        store.offsets,
+        t,
+        out_offsets,
+        max(0, int(window)),
+        squared,
+        _query_weights(weights, q.shape),
+        b,
+    )
+    return out, out_offsets
+
+
+@numba.njit(cache=True, nogil=True, fastmath=True)
+def _open_end_dtw(
+    a: FloatArray, b: FloatArray
+) -> tuple[FloatArray, NDArray[np.int64]]:  # pragma: no cover - jitted
+    """Subsequence DTW, open begin and end, steps (1, 1), (2, 1), (1, 2), Euclidean step cost.
+
+    Returns, for every end frame j of ``b``, the cheapest path's total cost divided by the
+    query's length n (inf where no path ends) and the start frame of that path.
+    """
+    n, m = a.shape[0], b.shape[0]
+    cost = np.empty((n, m))
+    for i in range(n):
+        for j in range(m):
+            d = 0.0
+            for k in range(a.shape[1]):
+                t = a[i, k] - b[j, k]
+                d += t * t
+            cost[i, j] = np.sqrt(d)
+    acc = np.full((n, m), np.inf)
+    start = np.zeros((n, m), dtype=np.int64)
+    for j in range(m):
+        acc[0, j] = cost[0, j]
+        start[0, j] = j
+    for i in range(1, n):
+        for j in range(1, m):
+            best = acc[i - 1, j - 1]
+            s = start[i - 1, j - 1]
+            if i >= 2 and acc[i - 2, j - 1] < best:
+                best = acc[i - 2, j - 1]
+                s = start[i - 2, j - 1]
+            if j >= 2 and acc[i - 1, j - 2] < best:
+                best = acc[i - 1, j - 2]
+                s = start[i - 1, j - 2]
+            acc[i, j] = best + cost[i, j]
+            start[i, j] = s
+    return acc[n - 1] / n, start[n - 1]
+
+
+def open_end_dtw(a: AnyFloats, b: AnyFloats) -> tuple[FloatArray, NDArray[np.int64]]:
+    """Plain subsequence DTW of ``a`` (n, d) inside ``b`` (m, d): open begin and end.
+
+    The textbook method (Müller, *Fundamentals of Music Processing*, §7.2), as a baseline for
+    subsequence search: steps (1, 1), (2, 1) and (1, 2), so a path's slope is between ½ and 2,
+    Euclidean step cost, no band. Returns per end frame j of ``b`` the best cost divided by n
+    (inf where no path can end) and the start frame of that path.
+    """
+    qa = np.ascontiguousarray(a, dtype=np.float64)
+    qb = np.ascontiguousarray(b, dtype=np.float64)
+    if qa.ndim != 2 or qb.ndim != 2 or qa.shape[1] != qb.shape[1]:
+        raise ValueError(f"sequences must be (frames, d) with equal d, got {qa.shape}, {qb.shape}")
+    if qa.shape[0] == 0 or qb.shape[0] == 0:
+        raise ValueError("sequences must have at least one frame")
+    costs, starts = _open_end_dtw(qa, qb)
+    return costs, starts

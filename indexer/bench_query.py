@@ -1,13 +1,20 @@
 """``mocap bench query``: query latency and recall of the default pipeline on a grown library.
 
-The library of an existing index is grown to N clips with perturbed copies of its own clips
-(smooth time warp, amplitude scaling, a small turn, joint noise), encoded with the index's own
-models into a bundle in a temporary folder (the index itself is not touched). Queries are real
-source files of the index, read and normalised as a user's upload would be (BVH in, top 20 out),
-then ranked by the default pipeline and by its exact reference (banded DTW against every clip);
-recall@20 is the overlap of the two top-20 lists. Each query is ranked a third time with its legs
-marked inferred, which takes the reliability-weighted step cost (:mod:`indexer.weighted_steps`):
-the cost of a Kinect query whose legs were lost, against the same query fully measured.
+The library of an existing index is grown to N clips with perturbed copies of its own clips,
+written into a bundle in a temporary folder (the index itself is not touched): by default
+(``grow="motion"``) the normalised motion is perturbed (smooth time warp, amplitude scaling, a
+small turn, joint noise) and encoded with the index's own models; ``grow="sequence"`` perturbs
+the stored per-frame sequences instead (time warp, per-component scaling, noise), ≈ 50× cheaper,
+which is how 10⁶ clips are grown on one machine. A hard-linked copy of that bundle gets an IVF
+first stage (:mod:`indexer.ann`), so the same clips, sequences and re-ranking are searched
+through a flat (exact) and an IVF first stage side by side in one process.
+
+Queries are real source files of the index, read and normalised as a user's upload would be
+(BVH in, top 20 out). ``recall_at_20`` is the target's recall: the IVF pipeline's final top 20
+against the flat pipeline's (same candidates count, same DTW re-ranking); up to
+``exhaustive_up_to`` clips both are also compared with banded DTW against every clip. Each
+query is ranked once more with its legs marked inferred, which takes the reliability-weighted
+step cost (:mod:`indexer.weighted_steps`).
 """
 
 from __future__ import annotations
@@ -21,28 +28,38 @@ import tempfile
 import time
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
+from numpy.typing import NDArray
 
+from indexer.ann import DEFAULT_POLICY, AnnPolicy
 from indexer.bundle import IndexBundle
-from indexer.library_index import LibraryIndex, load_clip, method_manifest
+from indexer.library_index import Hit, LibraryIndex, load_clip, method_manifest
 from mocap_common.progress import progress_bar
 from motion import skeleton
 from motion.normalise import NormalisedMotion
 
 
-def perturb(motion: NormalisedMotion, rng: np.random.Generator) -> NormalisedMotion:
-    """A plausible other take: time warp (0.8–1.25×), amplitude ±10 %, turn ±10°, 1 cm noise."""
-    n = motion.n_frames
+def _time_warp(
+    n: int, rng: np.random.Generator
+) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
+    """A random time warp of ``n`` frames (0.8–1.25×, a gentle wobble): for each new frame the
+    two source frames and the weight of the second."""
     speed = float(np.exp(rng.uniform(np.log(0.8), np.log(1.25))))
     count = max(2, round(n / speed))
     t = np.linspace(0.0, 1.0, count)
     warp = t + 0.03 * np.sin(2 * np.pi * t * rng.uniform(0.5, 2.0)) * t * (1 - t) * 4
     src = np.clip(warp, 0.0, 1.0) * (n - 1)
     lo = np.floor(src).astype(np.int64)
-    hi = np.minimum(lo + 1, n - 1)
-    w = (src - lo)[:, None, None]
+    return lo, np.minimum(lo + 1, n - 1), src - lo
+
+
+def perturb(motion: NormalisedMotion, rng: np.random.Generator) -> NormalisedMotion:
+    """A plausible other take: time warp (0.8–1.25×), amplitude ±10 %, turn ±10°, 1 cm noise."""
+    n = motion.n_frames
+    lo, hi, frac = _time_warp(n, rng)
+    w = frac[:, None, None]
     pos = motion.positions[lo] * (1 - w) + motion.positions[hi] * w
     mean = pos.mean(axis=0, keepdims=True)
     pos = mean + (pos - mean) * rng.uniform(0.9, 1.1)
@@ -64,29 +81,84 @@ def perturb(motion: NormalisedMotion, rng: np.random.Generator) -> NormalisedMot
     )
 
 
-def grow_bundle(index: LibraryIndex, target: Path, n_clips: int, seed: int, progress: bool) -> None:
-    """Write a bundle of ``n_clips``: the index's clips, then perturbed copies of them."""
+def perturb_sequence(
+    sequence: NDArray[np.float32], rng: np.random.Generator, spread: float | None = None
+) -> NDArray[np.float32]:
+    """A perturbed copy made in the sequence space (for libraries too large to re-encode).
+
+    The same smooth time warp (0.8–1.25×) as :func:`perturb`, each component's deviation from
+    the clip's mean scaled by 0.9–1.1, and Gaussian noise of 3 % of the sequence's spread
+    (its standard deviation, ``spread`` when given).
+    """
+    n = sequence.shape[0]
+    lo, hi, frac = _time_warp(n, rng)
+    w = frac[:, None]
+    seq = sequence[lo] * (1 - w) + sequence[hi] * w
+    mean = seq.mean(axis=0, keepdims=True)
+    seq = mean + (seq - mean) * rng.uniform(0.9, 1.1, size=(1, seq.shape[1]))
+    spread = float(sequence.std()) if spread is None else spread
+    seq = seq + rng.normal(scale=0.03 * spread + 1e-6, size=seq.shape)
+    return np.ascontiguousarray(seq, dtype=np.float32)
+
+
+FLAT_ONLY = AnnPolicy(flat_up_to=2**62)
+"""A policy that keeps every bundle's first stage flat (the exact reference)."""
+
+Grow = Literal["motion", "sequence"]
+
+
+def grow_bundle(
+    index: LibraryIndex,
+    target: Path,
+    n_clips: int,
+    seed: int,
+    progress: bool,
+    *,
+    grow: Grow = "motion",
+    first_stage: AnnPolicy = FLAT_ONLY,
+) -> None:
+    """Write a bundle of ``n_clips``: the index's clips, then perturbed copies of them.
+
+    ``grow="motion"`` perturbs the normalised motion and encodes it with the index's models
+    (:func:`perturb`; ≈ 4 ms a clip); ``"sequence"`` perturbs the stored per-frame sequence
+    and embeds it (:func:`perturb_sequence`; for 10⁶ clips), the queries being real files
+    either way.
+    """
     rng = np.random.default_rng(seed)
     records = index.bundle.clips()
-    sources = [load_clip(Path(r.source_path)).motion for r in records]
+    encoder = index.model.sequences
+    if grow == "motion":
+        sources = [load_clip(Path(r.source_path)).motion for r in records]
+    else:
+        stored = [np.asarray(index.bundle.sequence(r.id)) for r in records]
+        spreads = [float(s.std()) for s in stored]
     with IndexBundle.create(
         target,
         method=method_manifest(index.model, index.params),
         metric="l2",
-        dim=index.model.sequences.embedding_dim,
+        dim=encoder.embedding_dim,
+        first_stage=first_stage,
     ) as writer:
-        index.model.sequences.save(writer.model_dir / "sequences.npz")
+        encoder.save(writer.model_dir / "sequences.npz")
         for k in progress_bar(range(n_clips), f"growing to {n_clips}", enabled=progress):
-            j = k % len(sources)
-            motion = sources[j] if k < len(sources) else perturb(sources[j], rng)
-            sequence = index.model.sequences.sequence(motion)
+            j = k % len(records)
+            if grow == "motion":
+                motion = sources[j] if k < len(sources) else perturb(sources[j], rng)
+                sequence = encoder.sequence(motion)
+                fps, frames = motion.fps, motion.n_frames
+            else:
+                sequence = (
+                    stored[j] if k < len(stored) else perturb_sequence(stored[j], rng, spreads[j])
+                )
+                fps = records[j].fps
+                frames = max(1, round(records[j].frames * len(sequence) / len(stored[j])))
             writer.add(
                 source_path=records[j].source_path,
                 content_hash=hashlib.sha256(f"{records[j].content_hash}:{k}".encode()).hexdigest(),
                 skeleton=records[j].skeleton,
-                fps=motion.fps,
-                frames=motion.n_frames,
-                vector=index.model.sequences.embed(sequence),
+                fps=fps,
+                frames=frames,
+                vector=encoder.embed(sequence),
                 label=records[j].label,
                 sequence=sequence,
             )
@@ -107,12 +179,37 @@ def with_inferred(motion: NormalisedMotion, joints: tuple[int, ...]) -> Normalis
     return dataclasses.replace(motion, tracking=tracking)
 
 
-def _rss_mb() -> float:
+def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _rss_mb() -> float:
+    """The resident set now (VmRSS), MiB."""
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    return _peak_rss_mb()  # pragma: no cover - not Linux
 
 
 def _dir_bytes(path: Path) -> int:
     return sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
+
+
+def _link_copy(source: Path, target: Path) -> None:
+    """A copy of a bundle whose files are hard links (committed files never change)."""
+    shutil.copytree(source, target, copy_function=os.link)
+
+
+def _stats(values: list[float]) -> dict[str, float]:
+    return {
+        "p50_ms": round(float(np.median(values)), 2),
+        "p99_ms": round(float(np.percentile(values, 99)), 2),
+    }
+
+
+def _overlap(found: list[Hit], reference: list[Hit]) -> float:
+    return len({h.id for h in found} & {h.id for h in reference}) / max(len(reference), 1)
 
 
 def bench_query(
@@ -123,68 +220,156 @@ def bench_query(
     k: int = 20,
     candidates: int | None = None,
     seed: int = 0,
+    grow: Grow = "motion",
+    policy: AnnPolicy = DEFAULT_POLICY,
+    exhaustive_up_to: int = 100_000,
+    nprobe_sweep: tuple[int, ...] = (4, 8, 16, 32, 64),
     progress: bool = True,
 ) -> dict[str, Any]:
-    """Grow, query, and report medians, p99s, recall@20 and bytes per clip."""
+    """Grow, then query the same library with a flat and an IVF first stage, in one process.
+
+    The flat bundle is the exact reference (flat first stage + the same DTW re-ranking); the
+    IVF bundle is a hard-linked copy of it whose vector index is rebuilt as IVF with
+    ``policy``'s setting for ``n_clips`` (its ``flat_up_to`` ignored, so the comparison runs at
+    every size). Both rank every query with the same :class:`~indexer.engine.RankingParams`.
+    """
     rng = np.random.default_rng(seed + 1)
     work = Path(tempfile.mkdtemp(prefix="mocap-bench-"))
+    ivf_policy = dataclasses.replace(policy, flat_up_to=0)
     try:
         with LibraryIndex(index_dir) as source:
             paths = [Path(r.source_path) for r in source.bundle.clips()]
             start = time.perf_counter()
-            grow_bundle(source, work / "index", n_clips, seed, progress)
+            grow_bundle(source, work / "flat", n_clips, seed, progress, grow=grow)
             grow_s = time.perf_counter() - start
-        rss_before = _rss_mb()
-        library = LibraryIndex(work / "index")
+        _link_copy(work / "flat", work / "ivf")
+        start = time.perf_counter()
+        with IndexBundle.update(work / "ivf", verify=False, first_stage=ivf_policy):
+            pass
+        ivf_build_s = time.perf_counter() - start
+        rss = {"start": _rss_mb()}
+        flat = LibraryIndex(work / "flat")
+        rss["flat_open"] = _rss_mb()
+        ivf = LibraryIndex(work / "ivf")
+        rss["ivf_open"] = _rss_mb()
         if candidates is not None:
-            library.params = replace(
-                library.params, candidates=candidates, candidate_fraction=0.0, exact_up_to=0
-            )
+            for lib in (flat, ivf):
+                lib.params = replace(
+                    lib.params, candidates=candidates, candidate_fraction=0.0, exact_up_to=0
+                )
+        n_cand = max(k, flat.params.candidate_count(n_clips))
+        default = ivf if policy.setting(n_clips) is not None else flat
         queries = [
             paths[i] for i in rng.choice(len(paths), min(n_queries, len(paths)), replace=False)
         ]
-        library.search(load_clip(queries[0]).motion, k=k)  # compile outside the timings
-        fast_ms, search_ms, exact_ms, weighted_ms, recalls = [], [], [], [], []
+        warm = load_clip(queries[0]).motion
+        for lib in (flat, ivf):
+            lib.search(warm, k=k)  # compile and page in outside the timings
+        times: dict[str, list[float]] = {
+            name: []
+            for name in (
+                "read", "flat", "ivf", "flat_first", "ivf_first", "flat_rerank", "ivf_rerank",
+                "exhaustive", "weighted",
+            )
+        }  # fmt: skip
+        recall_ivf, recall_flat_exh, recall_ivf_exh = [], [], []
+        cand_recall: dict[int, list[float]] = {p: [] for p in nprobe_sweep}
+        run_exhaustive = n_clips <= exhaustive_up_to
         for path in progress_bar(queries, "queries", enabled=progress):
             t0 = time.perf_counter()
             motion = load_clip(path).motion
-            t_read = time.perf_counter()
-            hits, _ = library.search(motion, k=k)
-            fast_ms.append((time.perf_counter() - t0) * 1e3)
-            search_ms.append((time.perf_counter() - t_read) * 1e3)
-            t1 = time.perf_counter()
-            exact, _ = library.search(motion, k=k, method="band-dtw")
-            exact_ms.append((time.perf_counter() - t1) * 1e3)
-            recalls.append(len({h.id for h in hits} & {h.id for h in exact}) / max(len(exact), 1))
-            lost_legs = with_inferred(motion, LEGS)
-            t2 = time.perf_counter()
-            library.search(lost_legs, k=k)
-            weighted_ms.append((time.perf_counter() - t2) * 1e3)
-        disk = _dir_bytes(work / "index")
-        memory_mb = _rss_mb() - rss_before
-        library.close()
+            times["read"].append((time.perf_counter() - t0) * 1e3)
+            found: dict[str, list[Hit]] = {}
+            for name, lib in (("ivf", ivf), ("flat", flat)):
+                t1 = time.perf_counter()
+                found[name], stages = lib.search(motion, k=k)
+                times[name].append((time.perf_counter() - t1) * 1e3)
+                times[f"{name}_first"].append(stages["first_stage_ms"])
+                times[f"{name}_rerank"].append(stages["rerank_ms"])
+            recall_ivf.append(_overlap(found["ivf"], found["flat"]))
+            if run_exhaustive:
+                t2 = time.perf_counter()
+                exact, _ = flat.search(motion, k=k, method="band-dtw")
+                times["exhaustive"].append((time.perf_counter() - t2) * 1e3)
+                recall_flat_exh.append(_overlap(found["flat"], exact))
+                recall_ivf_exh.append(_overlap(found["ivf"], exact))
+            t3 = time.perf_counter()
+            default.search(with_inferred(motion, LEGS), k=k)
+            times["weighted"].append((time.perf_counter() - t3) * 1e3)
+            embedding = flat.encode(motion).embedding
+            reference, _ = flat.bundle.vector_search(embedding, n_cand)
+            for p in nprobe_sweep:
+                got, _ = ivf.bundle.vector_search(embedding, n_cand, nprobe=p)
+                cand_recall[p].append(len(np.intersect1d(got, reference)) / max(len(reference), 1))
+        rss["after_queries"] = _rss_mb()
+        first_stage = ivf.bundle.first_stage
+        vectors_bytes = {
+            name: (work / name / "vectors.faiss").stat().st_size for name in ("flat", "ivf")
+        }
+        disk = _dir_bytes(work / "flat")
+        flat.close()
+        ivf.close()
     finally:
         shutil.rmtree(work, ignore_errors=True)
-    return {
+    bvh_in = {
+        name: [r + t for r, t in zip(times["read"], times[name], strict=True)]
+        for name in ("flat", "ivf")
+    }
+    default_name = "ivf" if default is ivf else "flat"
+    result: dict[str, Any] = {
         "clips": n_clips,
+        "grow": grow,
         "queries": len(queries),
         "k": k,
-        "p50_ms": float(np.median(fast_ms)),
-        "p99_ms": float(np.percentile(fast_ms, 99)),
-        "search_p50_ms": float(np.median(search_ms)),
-        "exact_p50_ms": float(np.median(exact_ms)),
-        "exact_p99_ms": float(np.percentile(exact_ms, 99)),
-        "ratio_exact_over_default": float(np.median(exact_ms) / np.median(search_ms)),
-        "weighted_search_p50_ms": float(np.median(weighted_ms)),
-        "ratio_weighted_over_default": float(np.median(weighted_ms) / np.median(search_ms)),
-        "recall_at_20": float(np.mean(recalls)),
-        "candidates": library.params.candidate_count(n_clips),
-        "bytes_per_clip_disk": disk / n_clips,
-        "bytes_per_clip_memory_peak_rss": memory_mb * 1024 * 1024 / n_clips,
-        "grow_s": round(grow_s, 1),
+        "candidates": n_cand,
+        "default_first_stage": default_name,
+        "ivf": first_stage,
+        "recall_at_20": round(float(np.mean(recall_ivf)), 4),
+        "recall_at_20_min": round(float(np.min(recall_ivf)), 4),
+        "recall_definition": "final top-20 of the IVF first stage + DTW re-ranking against the "
+        "final top-20 of the flat (exact) first stage + the same re-ranking, same queries",
+        "candidate_recall_by_nprobe": {
+            str(p): round(float(np.mean(v)), 4) for p, v in cand_recall.items()
+        },
+        "flat": {
+            **_stats(bvh_in["flat"]),
+            "search_p50_ms": round(float(np.median(times["flat"])), 2),
+            "first_stage_p50_ms": round(float(np.median(times["flat_first"])), 2),
+            "rerank_p50_ms": round(float(np.median(times["flat_rerank"])), 2),
+        },
+        "ivf_timing": {
+            **_stats(bvh_in["ivf"]),
+            "search_p50_ms": round(float(np.median(times["ivf"])), 2),
+            "first_stage_p50_ms": round(float(np.median(times["ivf_first"])), 2),
+            "rerank_p50_ms": round(float(np.median(times["ivf_rerank"])), 2),
+        },
+        "read_p50_ms": round(float(np.median(times["read"])), 2),
+        "weighted_search_p50_ms": round(float(np.median(times["weighted"])), 2),
+        "ratio_weighted_over_default": round(
+            float(np.median(times["weighted"]) / np.median(times[default_name])), 3
+        ),
+        "build_s": {"grow_flat": round(grow_s, 1), "ivf_rebuild": round(ivf_build_s, 1)},
+        "memory": {
+            "rss_flat_open_mb": round(rss["flat_open"] - rss["start"], 1),
+            "rss_ivf_open_mb": round(rss["ivf_open"] - rss["flat_open"], 1),
+            "rss_after_queries_mb": round(rss["after_queries"], 1),
+            "peak_rss_mb": round(_peak_rss_mb(), 1),
+            "disk_bundle_bytes": disk,
+            "disk_bytes_per_clip": round(disk / n_clips, 1),
+            "vectors_faiss_bytes": vectors_bytes,
+        },
         "cores": os.cpu_count(),
-        "load_avg_1min": os.getloadavg()[0],
+        "load_avg_1min": round(os.getloadavg()[0], 2),
         "timing": "p50/p99: the query file read, normalised and ranked (BVH in, top 20 out); "
-        "search_p50 and exact_*: ranking only; weighted_search_p50: ranking the same queries "
-        "with their legs marked inferred (reliability-weighted step cost, docs/retrieval.md)",
+        "search_p50: ranking only; first_stage/rerank: the ranking's two stages; "
+        "weighted_search_p50: the default first stage ranking the same queries with their legs "
+        "marked inferred",
     }
+    if run_exhaustive:
+        result["exhaustive"] = {
+            **_stats(times["exhaustive"]),
+            "recall_at_20_flat": round(float(np.mean(recall_flat_exh)), 4),
+            "recall_at_20_ivf": round(float(np.mean(recall_ivf_exh)), 4),
+            "definition": "banded DTW against every clip (method band-dtw)",
+        }
+    return result

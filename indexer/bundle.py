@@ -4,7 +4,9 @@ Layout of a bundle directory ``DIR``::
 
     manifest.json                format, version, parameters, counts, sha256 and size of each file
     catalog.sqlite               the clip catalog (:mod:`indexer.catalog`)
-    vectors.faiss                IndexIDMap2 over IndexFlat (L2 or L1), one float32 vector per clip
+    vectors.faiss                the first stage, one float32 vector per clip: IndexIDMap2 over
+                                 IndexFlat (L2 or L1), or IndexIVFFlat above a library size
+                                 (manifest ``index.first_stage``, :mod:`indexer.ann`)
     ids.npy                      int64 clip ids, ascending: row ``i`` of every array is ``ids[i]``
     arrays/NAME.bin              a ragged per-clip array: the rows of all clips, raw, C order
     arrays/NAME.offsets.npy      int64, ``n + 1`` row offsets of each clip into ``NAME.bin``
@@ -14,6 +16,14 @@ Layout of a bundle directory ``DIR``::
 ``extra.<extra>.<part>`` for the parts of a named extra (e.g. a sparse descriptor's keys and
 values). The manifest records each array's dtype, trailing shape and row count, so
 ``np.memmap(path, dtype, shape=(rows, *tail))`` reads a ``.bin`` file without this module.
+
+The manifest's ``index`` entry names the vector index: ``factory`` (``"IDMap2,Flat"`` or
+``"IVF<nlist>,Flat"``), ``metric``, ``dim`` and ``first_stage`` — ``{"kind": "flat"}`` or the
+IVF setting it was built with (``kind`` ``"ivf-flat"``, ``nlist``, ``nprobe``, ``trained_on``,
+``train_size``, ``seed``), which is what it searches with. A manifest without ``first_stage``
+(bundles written before it existed) is flat. The writer picks the kind at each commit from its
+:class:`indexer.ann.AnnPolicy` (flat up to 50,000 clips by default); an IVF index holds the clip
+ids itself (no ``IndexIDMap2``) and stores the full vectors, so nothing is quantized.
 
 Guarantees
 ----------
@@ -49,12 +59,19 @@ Guarantees
   into the next version safe. Not covered: network filesystems whose ``flock`` or rename
   semantics differ, a ``DIR`` that is itself a symbolic link (the link would be replaced by
   the directory), and writing into a committed bundle by hand.
+
+Subsequence search (:mod:`indexer.subsequence`) may keep its windowing beside these files,
+outside the manifest: ``subsequence.json`` + ``subsequence.npz``, written after a commit by
+``mocap index build --subsequence`` (atomic replace). They record the checksums of ``ids.npy``
+and ``arrays/sequence.bin`` they were computed from and are ignored when those differ; the next
+writer's swap leaves them behind with the old version. This module never reads them.
 """
 
 from __future__ import annotations
 
 import copy
 import ctypes
+import dataclasses
 import errno
 import fcntl
 import glob
@@ -83,6 +100,8 @@ import numpy as np
 import sqlalchemy
 from numpy.typing import ArrayLike, NDArray
 
+from indexer import ann
+from indexer.ann import DEFAULT_POLICY, AnnPolicy, IvfSetting
 from indexer.catalog import Catalog, ClipFilter, ClipRecord
 from indexer.errors import (
     BundleError,
@@ -475,6 +494,7 @@ class IndexBundle:
         self._ids.flags.writeable = False
         self._arrays = arrays
         self._model = model
+        self._setting = ann.setting_of(manifest["index"])
 
     # --- writing entry points
 
@@ -487,6 +507,7 @@ class IndexBundle:
         metric: Metric,
         dim: int,
         lock_timeout: float = 10.0,
+        first_stage: AnnPolicy = DEFAULT_POLICY,
     ) -> BundleWriter:
         """Start building a new bundle at ``path`` (replacing any bundle there on commit).
 
@@ -501,6 +522,8 @@ class IndexBundle:
             Length of each clip's vector.
         lock_timeout : float
             Seconds to wait for another writer.
+        first_stage : AnnPolicy
+            Which vector index the committed bundle gets for its size (:mod:`indexer.ann`).
 
         Returns
         -------
@@ -523,10 +546,11 @@ class IndexBundle:
         try:
             _recover(final)
             next_id = _replaceable_next_id(final)
-            single_thread_faiss()
-            index = faiss.IndexIDMap2(faiss.IndexFlat(dim, METRICS[metric]))
+            index = ann.flat_index(dim, METRICS[metric])
             header = {"created": _now(), "method": method, "metric": metric, "dim": dim}
-            return BundleWriter(final, lock, header, index=index, next_id=next_id)
+            return BundleWriter(
+                final, lock, header, index=index, next_id=next_id, policy=first_stage
+            )
         except BaseException:
             lock.release()
             raise
@@ -539,6 +563,7 @@ class IndexBundle:
         method: Mapping[str, Any] | None = None,
         lock_timeout: float = 10.0,
         verify: bool = True,
+        first_stage: AnnPolicy = DEFAULT_POLICY,
     ) -> BundleWriter:
         """Start changing an existing bundle: add and remove clips, keep the dictionary.
 
@@ -550,6 +575,9 @@ class IndexBundle:
         lock_timeout : float
         verify : bool
             Verify the current version's checksums before building on it.
+        first_stage : AnnPolicy
+            Which vector index the next version gets for its size: an index the policy keeps
+            is added to, otherwise it is rebuilt from all vectors (:meth:`AnnPolicy.keeps`).
 
         Returns
         -------
@@ -580,6 +608,7 @@ class IndexBundle:
                 index=faiss.clone_index(base._index),
                 next_id=int(base._manifest["next_id"]),
                 base=base,
+                policy=first_stage,
             )
         except BaseException:
             lock.release()
@@ -644,6 +673,11 @@ class IndexBundle:
     @property
     def dim(self) -> int:
         return int(self._manifest["index"]["dim"])
+
+    @property
+    def first_stage(self) -> dict[str, Any]:
+        """The vector index's kind and parameters (the manifest's ``index.first_stage``)."""
+        return self._setting.to_json() if self._setting is not None else {"kind": "flat"}
 
     @property
     def ids(self) -> IdArray:
@@ -731,16 +765,29 @@ class IndexBundle:
     # --- vectors
 
     def vector_search(
-        self, query_vec: ArrayLike, k: int, *, allowed_ids: ArrayLike | None = None
+        self,
+        query_vec: ArrayLike,
+        k: int,
+        *,
+        allowed_ids: ArrayLike | None = None,
+        exact: bool = False,
+        nprobe: int | None = None,
     ) -> tuple[IdArray, Float32Array]:
-        """The ``k`` nearest clips by the bundle's metric.
+        """The ``k`` nearest clips by the bundle's metric (approximate above the IVF threshold).
 
         Parameters
         ----------
         query_vec : array_like, shape (dim,) or (n_queries, dim)
         k : int
         allowed_ids : array_like of int, optional
-            Search only these clips (a FAISS ``IDSelector``; unknown ids are ignored).
+            Search only these clips (a FAISS ``IDSelector``; unknown ids are ignored). In an IVF
+            bundle, up to 20,000 allowed clips are compared exactly.
+        exact : bool
+            Scan every inverted list of an IVF bundle (the flat answer; a reference for
+            benchmarks). A flat bundle is always exact.
+        nprobe : int, optional
+            Lists scanned in an IVF bundle instead of the manifest's ``nprobe`` (a benchmark's
+            sweep); ignored by a flat bundle.
 
         Returns
         -------
@@ -757,19 +804,19 @@ class IndexBundle:
             raise ValueError(
                 f"query of shape {np.shape(query_vec)}, the bundle's dim is {self.dim}"
             )
-        params = selector = None
+        allowed = None
         if allowed_ids is not None:
-            allowed = np.unique(np.asarray(allowed_ids, dtype=np.int64))
+            allowed = np.intersect1d(np.asarray(allowed_ids, dtype=np.int64), self._ids)
             if len(allowed) == 0:
                 k = 0
-            selector = faiss.IDSelectorBatch(allowed)  # stays referenced during the search
-            params = faiss.SearchParameters()
-            params.sel = selector
         if k <= 0 or len(self) == 0:
             ids = np.full((len(queries), max(k, 0)), -1, np.int64)
             dist = np.full(ids.shape, np.inf, np.float32)
         else:
-            dist, ids = self._index.search(queries, k, params=params)
+            setting = self._setting
+            if setting is not None and nprobe is not None:
+                setting = dataclasses.replace(setting, nprobe=max(1, min(nprobe, setting.nlist)))
+            dist, ids = ann.search(self._index, setting, queries, k, allowed=allowed, exact=exact)
             dist[ids < 0] = np.inf
         if single:
             hits = ids[0] >= 0
@@ -1022,17 +1069,26 @@ class _Loader:
     def load_index(self, raw: bytes, manifest: Mapping[str, Any], ids: IdArray) -> Any:
         single_thread_faiss()
         try:
-            index = faiss.deserialize_index(np.frombuffer(raw, dtype=np.uint8))
+            index: Any = faiss.deserialize_index(np.frombuffer(raw, dtype=np.uint8))
         except RuntimeError as exc:
             raise self.corrupt(VECTORS, f"not a FAISS index ({str(exc).splitlines()[0]})") from None
         spec = manifest["index"]
-        if not isinstance(index, faiss.IndexIDMap2):
+        setting = ann.setting_of(spec)
+        if setting is None and not isinstance(index, faiss.IndexIDMap2):
             raise self.corrupt(VECTORS, f"expected an IndexIDMap2, found {type(index).__name__}")
+        if setting is not None:
+            if not ann.is_ivf(index):
+                raise self.corrupt(
+                    VECTORS, f"expected an IndexIVFFlat, found {type(index).__name__}"
+                )
+            if index.nlist != setting.nlist or index.direct_map.type != ann.HASHTABLE:
+                raise self.corrupt(VECTORS, f"its lists differ from the manifest's {spec}")
         if index.d != spec["dim"] or index.metric_type != METRICS[spec["metric"]]:
             raise self.corrupt(VECTORS, f"dim/metric differ from the manifest's {spec}")
         if index.ntotal != len(ids):
             raise self.corrupt(VECTORS, f"holds {index.ntotal} vectors for {len(ids)} clips")
-        if not np.array_equal(faiss.vector_to_array(index.id_map), ids):
+        held = ann.stored_ids(index) if setting is not None else faiss.vector_to_array(index.id_map)
+        if not np.array_equal(held, ids):
             raise self.corrupt(VECTORS, f"its ids differ from those of {IDS}")
         return index
 
@@ -1072,6 +1128,7 @@ def _check_manifest(manifest: Any) -> None:
         )
     if manifest["index"]["metric"] not in METRICS or int(manifest["index"]["dim"]) <= 0:
         raise ValueError(f"bad index entry {manifest['index']!r}")
+    ann.setting_of(manifest["index"])  # FirstStageError is a ValueError
     for key in ("counts", "files", "arrays", "extras", "method"):
         if not isinstance(manifest[key], dict):
             raise ValueError(f"entry {key!r} is not an object")
@@ -1133,8 +1190,11 @@ class BundleWriter:
         index: Any,
         next_id: int,
         base: IndexBundle | None = None,
+        policy: AnnPolicy = DEFAULT_POLICY,
     ) -> None:
         self.path = final
+        self._policy = policy
+        self._setting: IvfSetting | None = base._setting if base is not None else None
         self._lock = lock
         self._header = header
         self._index = index
@@ -1421,7 +1481,7 @@ class BundleWriter:
         if self._catalog.count() != len(ids):
             raise BundleError("catalog and ids disagree while committing", path=tmp)
         files[CATALOG] = _write_file(tmp / CATALOG, self._catalog.to_bytes())
-        files[VECTORS] = _write_file(tmp / VECTORS, self._final_index(new_ids, removed))
+        files[VECTORS] = _write_file(tmp / VECTORS, self._final_index(ids, new_ids, removed))
         files[IDS] = _write_file(tmp / IDS, _npy_bytes(ids))
         files.update(self._model_entries())
 
@@ -1432,9 +1492,10 @@ class BundleWriter:
             "updated": _now(),
             "method": self._header["method"],
             "index": {
-                "factory": "IDMap2,Flat",
+                "factory": f"IVF{self._setting.nlist},Flat" if self._setting else "IDMap2,Flat",
                 "metric": self._header["metric"],
                 "dim": self._header["dim"],
+                "first_stage": self._setting.to_json() if self._setting else {"kind": "flat"},
             },
             "counts": {"clips": len(ids)},
             "next_id": self._next_id,
@@ -1447,11 +1508,33 @@ class BundleWriter:
         for directory in {tmp / n.rsplit("/", 1)[0] for n in files if "/" in n} | {tmp}:
             _fsync_dir(directory)
 
-    def _final_index(self, new_ids: IdArray, removed: IdArray) -> NDArray[np.uint8]:
-        if len(new_ids):
-            self._index.add_with_ids(np.stack(self._pending.vectors), new_ids)
-        if len(removed):
-            self._index.remove_ids(faiss.IDSelectorBatch(removed))
+    def _final_index(self, ids: IdArray, new_ids: IdArray, removed: IdArray) -> NDArray[np.uint8]:
+        """The next version's vector index: the current one changed, or a new one of the kind
+        the policy wants for ``len(ids)`` clips (:mod:`indexer.ann`)."""
+        if self._policy.keeps(self._setting, len(ids)):
+            if len(new_ids):
+                ann.add_vectors(self._index, np.stack(self._pending.vectors), new_ids)
+            if len(removed):
+                self._index.remove_ids(
+                    faiss.IDSelectorArray(removed)  # what a hash-table direct map takes
+                    if ann.is_ivf(self._index)
+                    else faiss.IDSelectorBatch(removed)
+                )
+        else:
+            setting = self._policy.setting(len(ids))
+            keep_new = ~np.isin(new_ids, removed)
+            n_base = len(ids) - int(keep_new.sum())  # ``ids``: kept base ids, then kept new ids
+            vectors = np.empty((len(ids), self._header["dim"]), np.float32)
+            vectors[:n_base] = ann.reconstruct(self._index, ids[:n_base])
+            if n_base < len(ids):
+                vectors[n_base:] = np.stack(self._pending.vectors)[keep_new]
+            metric = METRICS[self._header["metric"]]
+            if setting is None:
+                self._index = ann.flat_index(self._header["dim"], metric)
+                ann.add_vectors(self._index, vectors, ids)
+            else:
+                self._index = ann.build_ivf(vectors, ids, metric, setting)
+            self._setting = setting
         out: NDArray[np.uint8] = faiss.serialize_index(self._index)
         return out
 

@@ -16,6 +16,13 @@ from motion.reliability import joint_weights
 
 FloatArray = NDArray[np.float64]
 VelocityFrame = Literal["clip", "heading", "travel"]
+LEG_JOINTS: tuple[int, ...] = tuple(
+    i
+    for i, name in enumerate(skeleton.JOINTS)
+    if name.startswith(("Hip", "Knee", "Ankle", "Foot")) and i != skeleton.ROOT
+)
+"""The legs' joints whose stance ``stance_centring`` centres (HipCenter, the root, is 0)."""
+LEG_COLUMNS = np.array([3 * j + k for j in LEG_JOINTS for k in range(3)], dtype=np.int64)
 VELOCITY_FRAMES: tuple[str, ...] = ("clip", "heading", "travel")
 
 
@@ -29,7 +36,9 @@ class FrameFeatures:
     same feature. (A Kinect v1 fits every skeleton as if it faced the camera, so a diagonal walk
     seems to step sideways: relative to the body's heading its direction is not to be trusted.)
     ``FrameFeatures(**LEGACY_VELOCITY)`` is the linear velocity of the clip's frame that bundles
-    written before these parameters existed use.
+    written before these parameters existed use. The joint velocities and the centred stance
+    are off here (the STPM features and the DTW baseline's are without them) and on in the
+    retrieval default of :class:`indexer.sequences.SequenceEncoder`.
 
     Attributes
     ----------
@@ -56,6 +65,15 @@ class FrameFeatures:
     joint_velocity_s : float
         Also append every joint's velocity relative to the root (60 dims, cm/s, smoothed like
         the root's) times this many seconds; 0 leaves them out.
+    joint_velocity_cap_cm : float or None
+        Saturate each joint's velocity feature like the root's: ``û · cap · tanh(|u| / cap)``
+        for the linear feature u (cm), so that a Kinect joint's jump of a frame weighs at most
+        ``cap`` cm and slow movements keep their linear feature. None: linear.
+    stance_centring : float
+        Subtract this fraction (0 to 1) of the legs' mean posture over the clip from the legs'
+        coordinates (hips, knees, ankles, feet; root-relative): how wide a subject stands, and
+        where a Kinect puts legs it half sees, belong to the subject and the room, not to the
+        action; the legs' movement about their stance stays. 0 keeps the positions as they are.
     """
 
     root_velocity: bool = True
@@ -65,6 +83,8 @@ class FrameFeatures:
     velocity_cap_cm: float | None = 80.0
     velocity_saturation_cm_s: float = 30.0
     joint_velocity_s: float = 0.0
+    joint_velocity_cap_cm: float | None = None
+    stance_centring: float = 0.0
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any]) -> FrameFeatures:
@@ -81,9 +101,15 @@ class FrameFeatures:
             )
         if self.velocity_cap_cm is not None and not self.velocity_cap_cm > 0:
             raise ValueError(f"velocity_cap_cm {self.velocity_cap_cm!r}: positive, or null")
+        if self.joint_velocity_cap_cm is not None and not self.joint_velocity_cap_cm > 0:
+            raise ValueError(
+                f"joint_velocity_cap_cm {self.joint_velocity_cap_cm!r}: positive, or null"
+            )
         for name in ("velocity_seconds", "velocity_smooth_s", "joint_velocity_s"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"{name} {getattr(self, name)!r}: at least 0")
+        if not 0.0 <= self.stance_centring <= 1.0:
+            raise ValueError(f"stance_centring {self.stance_centring!r}: from 0 to 1")
         if not self.velocity_saturation_cm_s > 0:
             raise ValueError(f"velocity_saturation_cm_s {self.velocity_saturation_cm_s!r}: > 0")
 
@@ -93,12 +119,21 @@ class FrameFeatures:
 
     def __call__(self, motion: NormalisedMotion) -> FloatArray:
         """Feature vectors of shape (n_frames, n_features)."""
-        parts = [motion.positions.reshape(motion.n_frames, -1)]
+        parts = [self.positions(motion)]
         if self.root_velocity:
             parts.append(self.velocity(motion))
         if self.joint_velocity_s > 0:
             parts.append(self.joint_velocities(motion))
         return np.ascontiguousarray(np.concatenate(parts, axis=1), dtype=np.float64)
+
+    def positions(self, motion: NormalisedMotion) -> FloatArray:
+        """The root-relative joint coordinates, the legs' stance centred, shape (n_frames, 60)."""
+        flat = motion.positions.reshape(motion.n_frames, -1)
+        if self.stance_centring <= 0.0 or motion.n_frames == 0:
+            return flat
+        out: FloatArray = np.array(flat, dtype=np.float64)
+        out[:, LEG_COLUMNS] -= self.stance_centring * out[:, LEG_COLUMNS].mean(axis=0)
+        return out
 
     def joint_velocities(self, motion: NormalisedMotion) -> FloatArray:
         """Root-relative joint velocities times ``joint_velocity_s``, shape (n_frames, 60)."""
@@ -108,7 +143,14 @@ class FrameFeatures:
         smooth = _smooth(flat, motion, self.velocity_smooth_s)
         vel = np.diff(smooth, axis=0) * (motion.fps * self.joint_velocity_s)
         out: FloatArray = np.concatenate([vel[:1], vel], axis=0)
-        return out
+        cap = self.joint_velocity_cap_cm
+        if cap is None:
+            return out
+        per_joint = out.reshape(out.shape[0], -1, 3)
+        size = np.linalg.norm(per_joint, axis=2, keepdims=True)
+        gain = np.divide(cap * np.tanh(size / cap), size, out=np.ones_like(size), where=size > 1e-9)
+        capped: FloatArray = (per_joint * gain).reshape(out.shape)
+        return capped
 
     def velocity(self, motion: NormalisedMotion) -> FloatArray:
         """The root-velocity features of shape (n_frames, 3), in cm (the root's own weight)."""

@@ -70,7 +70,11 @@ class BuildReport:
 
 @dataclass(frozen=True)
 class Hit:
-    """One search result."""
+    """One search result; a subsequence search's hit also says where in the clip it is.
+
+    ``start_s`` and ``end_s`` (seconds from the clip's first frame) are None for whole-clip
+    ranking and left out of :meth:`as_dict` then, so its results read as before.
+    """
 
     id: int
     score: float
@@ -78,9 +82,11 @@ class Hit:
     source_path: str
     duration_s: float
     tags: tuple[str, ...]
+    start_s: float | None = None
+    end_s: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
-        return {
+        out: dict[str, Any] = {
             "id": self.id,
             "score": self.score,
             "label": self.label,
@@ -88,6 +94,10 @@ class Hit:
             "duration_s": self.duration_s,
             "tags": list(self.tags),
         }
+        if self.start_s is not None and self.end_s is not None:
+            out["start_s"] = self.start_s
+            out["end_s"] = self.end_s
+        return out
 
 
 def motion_files(sources: Iterable[Path]) -> list[Path]:
@@ -392,17 +402,26 @@ class LibraryIndex:
         filters: ClipFilter | None = None,
         exclude: Iterable[int] = (),
         body: Body | str | None = None,
+        subsequence: bool = False,
     ) -> tuple[list[Hit], dict[str, float]]:
         """The ``k`` best clips for a query motion, and the time spent per stage (ms).
 
         ``body``: match a part of the body only (:func:`indexer.body.parse_body`); None or
-        ``"whole"`` ranks whole bodies.
+        ``"whole"`` ranks whole bodies. ``subsequence``: the ``k`` best stretches of the clips
+        instead, each hit with ``start_s`` / ``end_s`` (:mod:`indexer.subsequence`; the DTW
+        methods only).
         """
         if method not in METHODS:
             raise MotionError(f"unknown method {method!r} (known: {', '.join(METHODS)})")
         chosen = parse_body(body)
         if not chosen.is_whole:
             check_body_method(method)
+        if subsequence:
+            from indexer.subsequence_search import search_stretches
+
+            return search_stretches(
+                self, motion, k=k, method=method, filters=filters, exclude=exclude, body=chosen
+            )
         t0 = time.perf_counter()
         code = self.encode(motion)
         part = None

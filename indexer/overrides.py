@@ -24,6 +24,8 @@ FEATURE_PARAMS = (
     "velocity_cap_cm",
     "velocity_saturation_cm_s",
     "joint_velocity_s",
+    "joint_velocity_cap_cm",
+    "stance_centring",
 )
 """The per-frame feature parameters (:class:`indexer.features.FrameFeatures`)."""
 SUBSEQUENCE_PARAMS = (

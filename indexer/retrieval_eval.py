@@ -81,7 +81,9 @@ class EvalSettings:
     velocity_smooth_s: float = 0.25
     velocity_cap_cm: float | None = 80.0
     velocity_saturation_cm_s: float = 30.0
-    joint_velocity_s: float = 0.0
+    joint_velocity_s: float = 0.3
+    joint_velocity_cap_cm: float | None = None
+    stance_centring: float = 1.0
     baselines: bool = True
     seed: int = 0
     body: str = "whole"
@@ -152,6 +154,8 @@ def run_retrieval_eval(
         velocity_cap_cm=velocity.velocity_cap_cm,
         velocity_saturation_cm_s=velocity.velocity_saturation_cm_s,
         joint_velocity_s=velocity.joint_velocity_s,
+        joint_velocity_cap_cm=velocity.joint_velocity_cap_cm,
+        stance_centring=velocity.stance_centring,
     )
     pyramid = (
         PyramidEncoder(

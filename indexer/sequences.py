@@ -22,10 +22,18 @@ from mocap_common.estimator import Estimator
 from mocap_common.model_io import load_bundle, save_bundle
 from motion.normalise import NormalisedMotion
 
-FORMAT_VERSION = 3
+FORMAT_VERSION = 4
 """2 added ``weigh_reliability``, 3 the heading-frame, smoothed, saturating root velocity
-(``velocity_frame`` …); older bundles still load, ranking as they did (version 1 with
-reliability weighting off, both with the linear clip-frame velocity)."""
+(``velocity_frame`` …), 4 the joint velocities and the centred stance by default
+(``joint_velocity_s``, ``stance_centring``); older bundles still load, ranking as they did
+(version 1 with reliability weighting off, 1 and 2 with the linear clip-frame velocity, 1 to 3
+without joint velocities and with the stance as it was)."""
+LEGACY_POSTURE: dict[str, object] = {
+    "joint_velocity_s": 0.0,
+    "joint_velocity_cap_cm": None,
+    "stance_centring": 0.0,
+}
+"""The per-frame parameters of encoders saved before version 4 that they did not store."""
 FloatArray = NDArray[np.float64]
 
 
@@ -59,8 +67,13 @@ class SequenceEncoder(Estimator):
     duration_weight : float
         Weight of log(duration / 1 s) in the embedding.
     root_velocity, velocity_seconds, velocity_frame, velocity_smooth_s, velocity_cap_cm, \
-    velocity_saturation_cm_s
+    velocity_saturation_cm_s, joint_velocity_cap_cm
         See :class:`indexer.features.FrameFeatures`.
+    joint_velocity_s, stance_centring
+        See :class:`indexer.features.FrameFeatures`. The retrieval default adds the joints'
+        velocities (0.3 s) and centres the legs' stance (1.0), which lift Kinect-against-Kinect
+        retrieval over DTW (issue 13, docs/retrieval.md); bundles before version 4 load with
+        neither.
     weigh_reliability : bool
         Project a frame whose joints are not all measured (inferred, derived or interpolated:
         :mod:`motion.reliability`) by weighted least squares, so that the basis fills the
@@ -87,7 +100,9 @@ class SequenceEncoder(Estimator):
         velocity_smooth_s: float = 0.25,
         velocity_cap_cm: float | None = 80.0,
         velocity_saturation_cm_s: float = 30.0,
-        joint_velocity_s: float = 0.0,
+        joint_velocity_s: float = 0.3,
+        joint_velocity_cap_cm: float | None = None,
+        stance_centring: float = 1.0,
     ) -> None:
         self.n_components = n_components
         self.target_fps = target_fps
@@ -101,6 +116,8 @@ class SequenceEncoder(Estimator):
         self.velocity_cap_cm = velocity_cap_cm
         self.velocity_saturation_cm_s = velocity_saturation_cm_s
         self.joint_velocity_s = joint_velocity_s
+        self.joint_velocity_cap_cm = joint_velocity_cap_cm
+        self.stance_centring = stance_centring
 
     @property
     def features(self) -> FrameFeatures:
@@ -205,18 +222,30 @@ class SequenceEncoder(Estimator):
     @classmethod
     def load(cls, path: str | Path) -> SequenceEncoder:
         """Read a bundle written by :meth:`save`, or an older one; refuses other versions."""
-        try:
-            meta, arrays = load_bundle(path, fmt="sequence-encoder", version=FORMAT_VERSION)
-        except ValueError:
-            try:
-                meta, arrays = load_bundle(path, fmt="sequence-encoder", version=2)
-            except ValueError:
-                meta, arrays = load_bundle(path, fmt="sequence-encoder", version=1)
-                # An index built before reliability weighting keeps ranking its queries as it did.
-                meta["params"] = {**meta["params"], "weigh_reliability": False}
-            meta["params"] = {**LEGACY_VELOCITY, **meta["params"]}
-        enc = cls(**meta["params"])
+        version, meta, arrays = _load_any_version(path)
+        params = dict(meta["params"])
+        if version == 1:
+            # An index built before reliability weighting keeps ranking its queries as it did.
+            params["weigh_reliability"] = False
+        if version <= 2:
+            params = {**LEGACY_VELOCITY, **params}
+        if version <= 3:
+            params = {**LEGACY_POSTURE, **params}
+        enc = cls(**params)
         enc.mean_ = np.asarray(arrays["mean"], dtype=np.float64)
         enc.components_ = np.asarray(arrays["components"], dtype=np.float64)
         enc.explained_variance_ratio_ = np.asarray(arrays["explained"], dtype=np.float64)
         return enc
+
+
+def _load_any_version(path: str | Path) -> tuple[int, dict[str, Any], dict[str, NDArray[Any]]]:
+    """The bundle's version, meta and arrays, trying this version first, then the older ones;
+    a bundle of no known version raises the ``ValueError`` of the oldest."""
+    for version in range(FORMAT_VERSION, 1, -1):
+        try:
+            meta, arrays = load_bundle(path, fmt="sequence-encoder", version=version)
+        except ValueError:
+            continue
+        return version, meta, arrays
+    meta, arrays = load_bundle(path, fmt="sequence-encoder", version=1)
+    return 1, meta, arrays

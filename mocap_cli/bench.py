@@ -42,14 +42,43 @@ def query(
     clips: Annotated[int, typer.Option(min=1, max=2_000_000, help="Library size N")] = 3000,
     queries: Annotated[int, typer.Option(min=1, max=10_000, help="Queries timed")] = 50,
     candidates: Annotated[
-        int | None, typer.Option(help="First-stage candidates (default: the index's own)")
+        int | None,
+        typer.Option(min=1, max=100_000, help="First-stage candidates (default: the index's own)"),
     ] = None,
+    grow: Annotated[
+        str,
+        typer.Option(help="Perturb the 'motion' and re-encode, or the stored 'sequence' (10^6)"),
+    ] = "motion",
+    nlist: Annotated[
+        int | None, typer.Option(min=1, max=65_536, help="IVF lists (default: the policy's)")
+    ] = None,
+    nprobe: Annotated[
+        int | None, typer.Option(min=1, max=65_536, help="IVF lists scanned (default: policy)")
+    ] = None,
+    exhaustive_up_to: Annotated[
+        int, typer.Option(min=0, help="Also rank by DTW against every clip up to this N")
+    ] = 100_000,
     as_json: JsonOnlyOption = True,
 ) -> None:
-    """p50/p99 of the default pipeline and of exact ranking on an N-clip library, recall@20."""
+    """Flat and IVF first stage on the same N-clip library: p50/p99, recall@20, memory, build."""
+    import dataclasses
+
+    from indexer.ann import DEFAULT_POLICY
     from indexer.bench_query import bench_query
 
-    result = bench_query(index, n_clips=clips, n_queries=queries, candidates=candidates)
+    if grow not in ("motion", "sequence"):
+        err_console.print(f"[red]--grow {grow!r}: choose motion or sequence[/red]")
+        raise typer.Exit(2)
+    policy = dataclasses.replace(DEFAULT_POLICY, nlist=nlist, nprobe=nprobe)
+    result = bench_query(
+        index,
+        n_clips=clips,
+        n_queries=queries,
+        candidates=candidates,
+        grow="sequence" if grow == "sequence" else "motion",
+        policy=policy,
+        exhaustive_up_to=exhaustive_up_to,
+    )
     sys.stdout.write(json.dumps(result, indent=2 if as_json else None) + "\n")
 
 

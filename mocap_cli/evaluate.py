@@ -277,3 +277,97 @@ def sweep(
     (out / "sweep.md").write_text(
         "## Default pipeline\n\n" + _markdown(pipeline) + "\n## STPM\n\n" + _markdown(stpm)
     )
+
+
+@eval_app.command("subsequence")
+def subsequence(
+    queries: Annotated[Path, typer.Argument(help="Folder of query recordings (or their CSV)")],
+    recordings: Annotated[Path, typer.Option(help="Folder of the long recordings searched inside")],
+    intervals: Annotated[
+        Path, typer.Option(help="CSV recording,label,start_s,end_s of the recordings' actions")
+    ],
+    queries_labels: Annotated[
+        Path | None, typer.Option(help="Labels CSV of the queries (a 'file' column)")
+    ] = None,
+    label_column: Annotated[str, typer.Option(help="The class column of --queries-labels")] = (
+        "label"
+    ),
+    group_column: Annotated[
+        str | None,
+        typer.Option(
+            help="A query sees only the recordings whose file name does not begin with its "
+            "value in this column (its subject); empty: every recording"
+        ),
+    ] = "subject",
+    k: Annotated[int, typer.Option("-k", min=1, max=100, help="Hits scored per query")] = 5,
+    min_iou: Annotated[float, typer.Option(min=0.05, max=1.0, help="IoU that makes a hit")] = 0.5,
+    baselines: Annotated[
+        bool, typer.Option(help="Also run plain subsequence DTW on the same recordings")
+    ] = True,
+    every: Annotated[
+        int, typer.Option(min=1, max=1000, help="Keep every N-th query only (1: all)")
+    ] = 1,
+    out: Annotated[
+        Path | None, typer.Option(help="Folder for subsequence.json and subsequence.png")
+    ] = None,
+    as_json: FullJsonOption = False,
+) -> None:
+    """Labelled queries searched inside long recordings: precision at k with IoU ≥ 0.5."""
+    from indexer.library import LabelledLibrary, load_labelled
+    from indexer.library_index import load_clip
+    from indexer.subsequence_eval import (
+        by_group_prefix,
+        load_recordings,
+        read_intervals,
+        run_subsequence_eval,
+    )
+
+    table = read_intervals(intervals)
+    library = load_labelled(
+        queries,
+        queries_labels,
+        label_column=label_column,
+        group_column=group_column or None,
+        skip_unreadable=True,
+    )
+    if every > 1:
+        keep = list(range(0, len(library), every))
+        library = LabelledLibrary(
+            paths=[library.paths[i] for i in keep],
+            labels=[library.labels[i] for i in keep],
+            groups=None if library.groups is None else [library.groups[i] for i in keep],
+            motions=[library.motions[i] for i in keep],
+            skipped=library.skipped,
+        )
+    longs = load_recordings(recordings, table, lambda p: load_clip(p).motion)
+    result = run_subsequence_eval(
+        library,
+        longs,
+        allowed=by_group_prefix(library, longs),
+        k=k,
+        min_iou=min_iou,
+        baselines=baselines,
+        out_dir=out,
+    )
+    result["unreadable"] = [{"file": str(p), "reason": why} for p, why in library.skipped]
+    printed = result if as_json else {k_: v for k_, v in result.items() if k_ != "per_query"}
+    sys.stdout.write(json.dumps(printed, indent=2) + "\n")
+
+
+@eval_app.command("assemble-bandai")
+def assemble_bandai(
+    bandai: Annotated[Path, typer.Argument(help="The Bandai-Namco folder (its labels.csv)")],
+    out: Annotated[Path, typer.Option(help="Folder for the takes (under /tmp, not the repo)")],
+    clips_per_take: Annotated[int, typer.Option(min=2, max=500, help="Clips per take")] = 25,
+    blend_s: Annotated[
+        float, typer.Option(min=0.0, max=5.0, help="Seconds of transition between clips")
+    ] = 0.5,
+    seed: Annotated[int, typer.Option(help="Shuffle seed")] = 0,
+) -> None:
+    """Long takes of dataset-2 clips with blended transitions, for `mocap eval subsequence`."""
+    from indexer.subsequence_eval import assemble_bandai_takes
+
+    summary = assemble_bandai_takes(
+        bandai, out, clips_per_take=clips_per_take, blend_s=blend_s, seed=seed
+    )
+    sys.stdout.write(json.dumps(summary, indent=2) + "\n")

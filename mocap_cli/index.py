@@ -30,6 +30,23 @@ BodyOption = Annotated[
     ),
 ]
 
+SubsequenceOption = Annotated[
+    bool,
+    typer.Option(
+        "--subsequence",
+        help="Search inside the clips: each hit is the best stretch of a clip, with start_s and "
+        "end_s (docs/retrieval.md, 'Subsequence search')",
+    ),
+]
+RecordWindowsOption = Annotated[
+    bool,
+    typer.Option(
+        "--subsequence",
+        help="Also record the first-stage windows of subsequence search beside the bundle "
+        "(subsequence.json; computed at the first subsequence query otherwise)",
+    ),
+]
+
 index_app = typer.Typer(help="Build and maintain an index bundle.", no_args_is_help=True)
 
 
@@ -83,6 +100,7 @@ def build(
             "velocity_cap_cm=null (docs/retrieval.md)",
         ),
     ] = None,
+    subsequence: RecordWindowsOption = False,
 ) -> None:
     """Learn the models over the clips and write a new bundle (swapped in atomically)."""
     from indexer.library_index import build_index
@@ -102,7 +120,14 @@ def build(
         pyramid=pyramid,
         params=ranking,
     )
-    _print({"index": str(index), **report.as_dict(), **_not_motion(others, verbose)})
+    windows = _record_windows(index) if subsequence else {}
+    _print({"index": str(index), **report.as_dict(), **windows, **_not_motion(others, verbose)})
+
+
+def _record_windows(index: Path) -> dict[str, Any]:
+    from indexer.subsequence_search import record_windows
+
+    return {"subsequence": record_windows(index)}
 
 
 @index_app.command("add")
@@ -113,13 +138,15 @@ def add(
     label_column: IndexLabelColumnOption = "label",
     tag: IndexTagsOption = None,
     verbose: VerboseOption = False,
+    subsequence: RecordWindowsOption = False,
 ) -> None:
     """Add clips with the bundle's own models (the dictionary is not relearned)."""
     from indexer.library_index import add_to_index
 
     paths, others = _sources(files)
     report = add_to_index(paths, index, labels=_labels(labels, label_column), tags=tag or [])
-    _print({"index": str(index), **report.as_dict(), **_not_motion(others, verbose)})
+    windows = _record_windows(index) if subsequence else {}
+    _print({"index": str(index), **report.as_dict(), **windows, **_not_motion(others, verbose)})
 
 
 @index_app.command("remove")
@@ -160,8 +187,12 @@ def search(
     skeleton: SkeletonOption = None,
     as_json: JsonOption = False,
     body: BodyOption = "whole",
+    subsequence: SubsequenceOption = False,
 ) -> None:
-    """The clips of the library that move most like QUERY (an AMC with its ASF skeleton)."""
+    """The clips of the library that move most like QUERY (an AMC with its ASF skeleton).
+
+    With --subsequence, the stretches of the clips that do, each with its start and end.
+    """
     from indexer.body import parse_body
     from indexer.catalog import ClipFilter
     from indexer.library_index import LibraryIndex, load_clip
@@ -169,6 +200,15 @@ def search(
 
     if method not in METHODS:
         raise typer.BadParameter(f"unknown method {method!r}; known: {', '.join(METHODS)}")
+    if subsequence:
+        from indexer.subsequence_search import SUBSEQUENCE_METHODS
+
+        if method not in SUBSEQUENCE_METHODS:
+            raise typer.BadParameter(
+                f"method {method!r} compares whole clips only; --subsequence needs "
+                f"{' or '.join(SUBSEQUENCE_METHODS)}",
+                param_hint="--method",
+            )
     part = parse_body(body)
     filters = None
     if label or tag or min_duration is not None or max_duration is not None:
@@ -182,11 +222,13 @@ def search(
             method=method,
             filters=filters,
             body=part,
+            subsequence=subsequence,
         )
     result = {
         "query": str(query),
         "method": method,
         "body": part.as_dict(),
+        **({"subsequence": True} if subsequence else {}),
         "k": k,
         "results": [h.as_dict() for h in hits],
         "timings_ms": timings,
@@ -194,15 +236,15 @@ def search(
     if as_json:
         _print(result)
         return
-    table = Table("rank", "id", "label", "score", "duration s", "source", title=str(query))
+    columns = ["rank", "id", "label", "score", "duration s"]
+    if subsequence:
+        columns += ["start s", "end s"]
+    table = Table(*columns, "source", title=str(query))
     for rank, hit in enumerate(hits, 1):
-        table.add_row(
-            str(rank),
-            str(hit.id),
-            hit.label or "",
-            f"{hit.score:.3f}",
-            f"{hit.duration_s:.2f}",
-            Path(hit.source_path).name,
-        )
+        cells = [str(rank), str(hit.id), hit.label or "", f"{hit.score:.3f}"]
+        cells.append(f"{hit.duration_s:.2f}")
+        if subsequence:
+            cells += [f"{hit.start_s or 0.0:.2f}", f"{hit.end_s or 0.0:.2f}"]
+        table.add_row(*cells, Path(hit.source_path).name)
     console.print(table)
     console.print(f"{timings['total_ms']:.1f} ms")

@@ -1,10 +1,11 @@
 """``mocap bench read``: reading + forward kinematics + mapping + normalisation of BVH files.
 
-The fast chain (the frame block parsed by one ``np.loadtxt`` call, Euler angles turned into
-matrices by numpy) is timed against the baseline in the same run: the line-by-line parser and
-scipy's ``from_euler``, which is what every read did before issue 19. Mapping and normalisation
-are the same code in both. Each file is read from memory (its bytes), so the disk is not timed;
-both chains must give the same normalised frames.
+The fast chain (the hierarchy in one pass over its lines, the frame block parsed by a numba
+kernel with ``np.loadtxt`` behind it, one numba kernel from channel values to world positions)
+is timed against the baseline in the same run: the token-by-token hierarchy parser, the
+line-by-line frame parser and scipy's ``from_euler``, which is what every read did before
+issue 19. Mapping and normalisation are the same code in both. Each file is read from memory
+(its bytes), so the disk is not timed; both chains must give the same normalised frames.
 """
 
 from __future__ import annotations
@@ -27,7 +28,9 @@ STAGES = ("read", "kinematics", "mapping", "normalise")
 
 
 def _chain(data: bytes, *, vectorised: bool, euler: Euler) -> tuple[NormalisedMotion, list[float]]:
-    """Normalised motion of one file and each stage's seconds."""
+    """Normalised motion of one file, each stage's seconds, and the whole chain's CPU seconds
+    (this thread's: time the machine gave to other processes is not in it)."""
+    c0 = time.thread_time()
     t0 = time.perf_counter()
     clip = read_bvh(data, vectorised=vectorised)
     t1 = time.perf_counter()
@@ -37,7 +40,8 @@ def _chain(data: bytes, *, vectorised: bool, euler: Euler) -> tuple[NormalisedMo
     t3 = time.perf_counter()
     normalised = normalise(common, mode="clip")
     t4 = time.perf_counter()
-    return normalised, [t1 - t0, t2 - t1, t3 - t2, t4 - t3]
+    cpu = time.thread_time() - c0
+    return normalised, [t1 - t0, t2 - t1, t3 - t2, t4 - t3, cpu]
 
 
 def _sample_files(n: int) -> list[tuple[str, bytes]]:
@@ -60,7 +64,10 @@ def _sample_files(n: int) -> list[tuple[str, bytes]]:
 def bench_read(
     files: Sequence[Path] = (), *, n_sample: int = 12, repeats: int = 5
 ) -> dict[str, Any]:
-    """Median milliseconds per file of each stage, for the fast chain and the baseline.
+    """Median milliseconds per file of each stage, for the fast chain and the baseline; the
+    median over files of each file's fastest pass (``best_of_repeats_total_ms``); the median
+    CPU time of the thread per chain (``cpu_total_ms``). On a loaded machine the wall-clock
+    medians carry the time other processes took; the other two figures much less of it.
 
     Parameters
     ----------
@@ -90,6 +97,8 @@ def bench_read(
                 float(np.abs(results["fast"].positions - results["baseline"].positions).max()),
             )
     report: dict[str, Any] = {"files": len(named), "repeats": repeats}
+    cpu = {key: np.array(rows)[:, len(STAGES)] * 1e3 for key, rows in times.items()}
+    times = {key: [row[: len(STAGES)] for row in rows] for key, rows in times.items()}
     for key, rows in times.items():
         per_stage = np.array(rows) * 1e3
         report[f"{key}_ms"] = {
@@ -99,6 +108,20 @@ def bench_read(
         report[f"{key}_ms"]["read_kinematics"] = round(
             statistics.median(per_stage[:, :2].sum(axis=1)), 3
         )
+    # Each file's fastest pass (a pass preempted by another process only ever adds time), then
+    # the median over files: steadier than the median of every pass on a loaded machine.
+    best = {
+        key: float(
+            np.median((np.array(rows) * 1e3).sum(axis=1).reshape(repeats, len(named)).min(axis=0))
+        )
+        for key, rows in times.items()
+    }
+    report["best_of_repeats_total_ms"] = {key: round(v, 3) for key, v in best.items()}
+    report["ratio_total_best_of_repeats"] = round(best["baseline"] / best["fast"], 2)
+    # The thread's CPU time of the whole chain, median of every pass.
+    cpu_ms = {key: float(np.median(v)) for key, v in cpu.items()}
+    report["cpu_total_ms"] = {key: round(v, 3) for key, v in cpu_ms.items()}
+    report["ratio_total_cpu"] = round(cpu_ms["baseline"] / cpu_ms["fast"], 2)
     fast, base = report["fast_ms"], report["baseline_ms"]
     report["ratio_total"] = round(base["total"] / fast["total"], 2)
     report["ratio_read_kinematics"] = round(base["read_kinematics"] / fast["read_kinematics"], 2)

@@ -136,10 +136,116 @@ def global_transforms(clip: BvhClip, *, euler: Euler = "numba") -> tuple[FloatAr
     rotations : ndarray of shape (n_frames, n_joints, 3, 3)
     positions : ndarray of shape (n_frames, n_joints, 3)
     """
+    parents = np.array([j.parent for j in clip.joints], dtype=np.int64)
+    if euler == "numba":
+        rot_cols, rot_axes, pos_cols, offsets = _channel_tables(clip)
+        return _fk_kernel(
+            np.ascontiguousarray(clip.values, dtype=np.float64),
+            rot_cols,
+            rot_axes,
+            pos_cols,
+            offsets,
+            parents,
+        )
     local_r = local_rotations(clip, euler=euler)
     local_t = local_translations(clip)
-    parents = np.array([j.parent for j in clip.joints], dtype=np.int64)
     return _chain_transforms(local_r, local_t, parents)
+
+
+def _channel_tables(
+    clip: BvhClip,
+) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], FloatArray]:
+    """Per joint: the columns of its rotation channels in file order (-1 past the last), their
+    axes (0 x, 1 y, 2 z), the column of each position channel by axis (-1: the offset's), and
+    its offset."""
+    rot_cols: list[list[int]] = []
+    rot_axes: list[list[int]] = []
+    pos_cols: list[list[int]] = []
+    column = 0
+    for joint in clip.joints:
+        rot, axes, pos = [-1, -1, -1], [0, 0, 0], [-1, -1, -1]
+        k = 0
+        for name in joint.channels:
+            axis = _AXIS[name[0]]
+            if name[1:] == "position":
+                pos[axis] = column
+            else:
+                rot[k], axes[k] = column, axis
+                k += 1
+            column += 1
+        rot_cols.append(rot)
+        rot_axes.append(axes)
+        pos_cols.append(pos)
+    offsets = np.array([joint.offset for joint in clip.joints], dtype=np.float64).reshape(-1, 3)
+    return (
+        np.array(rot_cols, dtype=np.int64).reshape(-1, 3),
+        np.array(rot_axes, dtype=np.int64).reshape(-1, 3),
+        np.array(pos_cols, dtype=np.int64).reshape(-1, 3),
+        offsets,
+    )
+
+
+_AXIS = {"X": 0, "Y": 1, "Z": 2}
+
+
+@numba.njit(cache=True, nogil=True)
+def _fk_kernel(
+    values: FloatArray,
+    rot_cols: NDArray[np.int64],
+    rot_axes: NDArray[np.int64],
+    pos_cols: NDArray[np.int64],
+    offsets: FloatArray,
+    parents: NDArray[np.int64],
+) -> tuple[FloatArray, FloatArray]:
+    """World rotations and positions straight from the channel values: each joint's local
+    rotation (the product of its elementary rotations in file order, as
+    :func:`euler_matrices`) and translation, chained parents first, in one pass."""
+    n_frames, n_joints = values.shape[0], rot_cols.shape[0]
+    world_r = np.empty((n_frames, n_joints, 3, 3))
+    world_p = np.empty((n_frames, n_joints, 3))
+    local = np.empty((3, 3))
+    tmp = np.empty((3, 3))
+    t = np.empty(3)
+    for f in range(n_frames):
+        for j in range(n_joints):
+            local[:] = 0.0
+            for a in range(3):
+                local[a, a] = 1.0
+            for k in range(3):
+                col = rot_cols[j, k]
+                if col < 0:
+                    break
+                a = rot_axes[j, k]
+                b, c = (a + 1) % 3, (a + 2) % 3
+                theta = np.deg2rad(values[f, col])
+                cos, sin = np.cos(theta), np.sin(theta)
+                # local · R_a(theta): column a unchanged, columns b and c rotate.
+                for r in range(3):
+                    lb, lc = local[r, b], local[r, c]
+                    local[r, b] = lb * cos + lc * sin
+                    local[r, c] = lc * cos - lb * sin
+            for a in range(3):
+                col = pos_cols[j, a]
+                t[a] = values[f, col] if col >= 0 else offsets[j, a]
+            p = parents[j]
+            if p < 0:
+                world_r[f, j] = local
+                world_p[f, j] = t
+                continue
+            for a in range(3):
+                for b in range(3):
+                    tmp[a, b] = (
+                        world_r[f, p, a, 0] * local[0, b]
+                        + world_r[f, p, a, 1] * local[1, b]
+                        + world_r[f, p, a, 2] * local[2, b]
+                    )
+                world_p[f, j, a] = world_p[f, p, a] + (
+                    world_r[f, p, a, 0] * t[0]
+                    + world_r[f, p, a, 1] * t[1]
+                    + world_r[f, p, a, 2] * t[2]
+                )
+            world_r[f, j] = tmp
+    return world_r, world_p
 
 
 @numba.njit(cache=True, nogil=True)
@@ -194,18 +300,18 @@ def forward_kinematics(
     world_r, world_p = global_transforms(clip, euler=euler)
     names = clip.joint_names
     parents = [j.parent for j in clip.joints]
-    points = [world_p]
-    if end_sites:
-        for j, joint in enumerate(clip.joints):
-            if joint.end_site is None:
-                continue
-            site = world_p[:, j] + world_r[:, j] @ joint.end_site
-            points.append(site[:, None, :])
-            names.append(joint.name + END_SITE_SUFFIX)
-            parents.append(j)
+    positions = world_p
+    with_site = [j for j, joint in enumerate(clip.joints) if joint.end_site is not None]
+    if end_sites and with_site:
+        sites = np.array([clip.joints[j].end_site for j in with_site], dtype=np.float64)
+        # Every End Site in one stacked product: (F, S, 3, 3) @ (S, 3, 1).
+        placed = world_p[:, with_site] + (world_r[:, with_site] @ sites[:, :, None])[..., 0]
+        positions = np.concatenate([world_p, placed], axis=1)
+        names += [clip.joints[j].name + END_SITE_SUFFIX for j in with_site]
+        parents += with_site
     return PointMotion(
         names=names,
-        positions=np.concatenate(points, axis=1),
+        positions=positions,
         fps=clip.fps,
         parents=parents,
         meta={"rest": rest_positions(clip, end_sites=end_sites)},

@@ -66,6 +66,11 @@ class MappingTable:
             for target, alternatives in self.joints.items()
         )
 
+    @cached_property
+    def resolved(self) -> dict[tuple[tuple[str, int], ...], tuple[dict[str, tuple[int, ...]], int]]:
+        """:func:`_resolve`'s memo: canonical source names with their indices → its answer."""
+        return {}
+
 
 @dataclass
 class MappingReport:
@@ -164,7 +169,28 @@ def table_by_name(name: str) -> MappingTable:
 
 
 def _resolve(table: MappingTable, index: dict[str, int]) -> tuple[dict[str, tuple[int, ...]], int]:
-    """Source indices per common joint, and how many joints used their first alternative."""
+    """Source indices per common joint, and how many joints used their first alternative.
+
+    Remembered per table for the last few skeletons (a library's clips share a few rigs, and
+    each file is tried against every shipped table)."""
+    key = tuple(index.items())
+    memo = table.resolved
+    hit = memo.get(key)  # one lookup: another thread may clear the memo in between
+    if hit is not None:
+        return dict(hit[0]), hit[1]
+    chosen, first_choice = _resolve_now(table, index)
+    if len(memo) >= _RESOLVE_MEMO:
+        memo.clear()
+    memo[key] = (dict(chosen), first_choice)
+    return chosen, first_choice
+
+
+_RESOLVE_MEMO = 64
+
+
+def _resolve_now(
+    table: MappingTable, index: dict[str, int]
+) -> tuple[dict[str, tuple[int, ...]], int]:
     chosen: dict[str, tuple[int, ...]] = {}
     first_choice = 0
     for target, alternatives in table.canonical:
@@ -241,7 +267,16 @@ def _gather(points: PointMotion, chosen: dict[str, tuple[int, ...]]) -> tuple[Fl
     n_frames = points.n_frames
     positions = np.full((n_frames, skeleton.N_JOINTS, 3), np.nan)
     tracking = np.full((n_frames, skeleton.N_JOINTS), 2, dtype=np.int8)
+    # Joints with one source point in one fancy index (the mean of one point is the point).
+    single = [(skeleton.INDEX[t], s[0]) for t, s in chosen.items() if len(s) == 1]
+    if single:
+        targets, sources_1 = (list(column) for column in zip(*single, strict=True))
+        positions[:, targets] = points.positions[:, sources_1]
+        if points.tracking is not None:
+            tracking[:, targets] = points.tracking[:, sources_1]
     for target, sources in chosen.items():
+        if len(sources) == 1:
+            continue
         j = skeleton.INDEX[target]
         positions[:, j] = points.positions[:, list(sources)].mean(axis=1)
         if points.tracking is not None:

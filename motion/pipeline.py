@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from motion.clip import BvhClip, PointMotion
 from motion.errors import SkeletonMappingError
 from motion.formats import Source, read_motion
@@ -70,3 +72,25 @@ def read_normalised(
         source, name=name, fmt=fmt, table=table, limits=limits, skeleton=skeleton, retime=retime
     )
     return normalise(common, mode=mode, units=units, level=level)
+
+
+_WARM_UP_BVH = (
+    b"HIERARCHY\nROOT Hips\n{\n OFFSET 0 0 0\n"
+    b" CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n"
+    b" JOINT Spine\n {\n  OFFSET 0 10 0\n  CHANNELS 3 Zrotation Xrotation Yrotation\n"
+    b"  End Site\n  {\n   OFFSET 0 5 0\n  }\n }\n}\n"
+    b"MOTION\nFrames: 2\nFrame Time: 0.5\n0 90 0 1.5 2 3 4 5 6\n1 91 0 1.5 2 3 4 5 6\n"
+)
+
+
+def warm_up() -> None:
+    """Compile the reader's frame kernel, forward kinematics' kernel and the retargeting
+    kernel (cached on disk by numba): a cold compile takes seconds, which the first read would
+    otherwise pay. The server runs this at start-up, off the event loop; tests with deadlines
+    run it first."""
+    from motion.formats.bvh import read_bvh
+    from motion.normalise import retarget
+
+    clip = read_bvh(_WARM_UP_BVH, name="warm-up.bvh")
+    forward_kinematics(clip)
+    retarget(np.zeros((2, 20, 3)))

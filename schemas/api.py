@@ -98,6 +98,12 @@ class HitOut(BaseModel):
     tags: list[str]
     source_path: str
     duration_s: float
+    start_s: float | None = Field(
+        None,
+        description="Subsequence search: where the matching stretch begins (s, from the "
+        "clip's first frame); null for whole-clip ranking",
+    )
+    end_s: float | None = Field(None, description="Subsequence search: where the stretch ends")
 
 
 class SearchResponse(BaseModel):
@@ -176,6 +182,32 @@ class FramesSearchRequest(BaseModel):
     k: Annotated[int, Field(ge=1, le=1000)] = 20
     method: Method | None = Field(None, description="Ranking method")
     filters: ClipFilterIn | None = None
+    body: (
+        Annotated[str, Field(max_length=1000)]
+        | Annotated[dict[Annotated[str, Field(max_length=64)], float], Field(max_length=32)]
+        | None
+    ) = Field(
+        None,
+        description=(
+            "Match this part of the body only (docs/retrieval.md, partial-body search): a "
+            "part's name (whole, upper, lower, arms, legs, left-arm, right-arm, left-leg, "
+            "right-leg), `Joint=weight` pairs such as `HandRight=1,ElbowRight=0.5`, or an "
+            "object of joint weights in [0, 1] (joints of the common skeleton, and "
+            "`root_velocity`). Takes precedence over the `body` query parameter. A bad value "
+            "is a 422 (`UnknownBodyPart`, `UnknownJoint`, `BodyWeight`, `EmptyBody`, "
+            "`BodyMethod`)."
+        ),
+        examples=["arms", {"HandRight": 1.0, "ElbowRight": 0.5}],
+    )
+    subsequence: bool | None = Field(
+        None,
+        description=(
+            "Search inside the clips: each hit is the best stretch of a clip, with `start_s` "
+            "and `end_s` (docs/retrieval.md, subsequence search). Takes precedence over the "
+            "`subsequence` query parameter; with a whole-clip method (`stpm`, "
+            "`bag-of-codes`, `stpm+band-dtw`) a 422 `SubsequenceMethod`."
+        ),
+    )
 
 
 class MotionOut(BaseModel):

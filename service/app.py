@@ -16,10 +16,11 @@ from fastapi_offline import FastAPIOffline
 from sqlalchemy.engine import Engine
 from starlette.concurrency import run_in_threadpool
 
-from indexer.band_dtw import warm_up
+from indexer.band_dtw import warm_up as warm_up_dtw
 from mocap_common.settings import Settings
 from mocap_db import make_engine
 from mocap_db.migrations import upgrade_database
+from motion.pipeline import warm_up as warm_up_reading
 from schemas.api import FramesSearchRequest
 from service import log_redaction
 from service.api_keys import KeyVerifier
@@ -59,6 +60,12 @@ files they need are uploaded first with `POST /v1/uploads`. Poll `GET /v1/jobs/{
 fetch `GET /v1/jobs/{job_id}/result` once it has succeeded. `POST /v1/search/variants` ("more
 like this") searches and submits a `synthesis` job on the best results of one skeleton at once.
 """
+
+
+def _warm_up() -> None:
+    """numba's kernels of the DTW stages and of reading (BVH frames, FK, retargeting)."""
+    warm_up_dtw()
+    warm_up_reading()
 
 
 def prepare_database(url: str) -> Engine:
@@ -135,8 +142,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         )
         state.enqueuer = runtime.enqueuer
         app.state.mocap = state
-        # numba compiles the DTW kernels on first use: do it now, beside the first requests
-        threading.Thread(target=warm_up, name="dtw-warm-up", daemon=True).start()
+        # numba compiles the DTW and the reading kernels on first use: do it now, beside the
+        # first requests
+        threading.Thread(target=_warm_up, name="numba-warm-up", daemon=True).start()
         watcher = asyncio.create_task(_watch_index(holder, settings.index_reload_s))
         try:
             yield

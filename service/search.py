@@ -153,21 +153,31 @@ def run_search(
     read_ms: float = 0.0,
     roots: Sequence[Path] = (),
     body: Body | str | None = None,
+    subsequence: bool = False,
 ) -> dict[str, Any]:
     """Search and shape the response body of :class:`schemas.api.SearchResponse`.
 
     ``roots``: the folders shown paths are relative to (:func:`service.paths.path_roots`).
     ``body``: the part of the body to match (:func:`indexer.body.parse_body`); a part other
-    than the whole body is echoed as the query's ``body``.
+    than the whole body is echoed as the query's ``body``. ``subsequence``: the best stretch
+    of each clip, hits with ``start_s`` / ``end_s`` (echoed as the query's ``subsequence``).
     """
     chosen = check_method(method)
     part = parse_body(body)
     hits, timings = index.search(
-        motion, k=k, method=chosen, filters=filters, exclude=exclude, body=part
+        motion,
+        k=k,
+        method=chosen,
+        filters=filters,
+        exclude=exclude,
+        body=part,
+        subsequence=subsequence,
     )
     shown = {**query, "frames": motion.n_frames, "fps": motion.fps}
     if not part.is_whole:
         shown["body"] = part.as_dict()
+    if subsequence:
+        shown["subsequence"] = True
     return {
         "method": chosen,
         "k": k,
@@ -189,6 +199,7 @@ def search_upload(
     roots: Sequence[Path] = (),
     skeleton: NamedBytes | None = None,
     body: Body | str | None = None,
+    subsequence: bool = False,
 ) -> dict[str, Any]:
     start = time.perf_counter()
     motion, asf = motion_from_upload(data, filename=filename, limits=limits, skeleton=skeleton)
@@ -206,6 +217,7 @@ def search_upload(
         read_ms=read_ms,
         roots=roots,
         body=body,
+        subsequence=subsequence,
     )
 
 
@@ -218,6 +230,7 @@ def search_similar(
     filters: ClipFilter | None,
     roots: Sequence[Path] = (),
     body: Body | str | None = None,
+    subsequence: bool = False,
 ) -> dict[str, Any]:
     """Query by example: a library clip against the rest of the library."""
     record = index.bundle.clip(clip_id)
@@ -235,6 +248,7 @@ def search_similar(
         read_ms=read_ms,
         roots=roots,
         body=body,
+        subsequence=subsequence,
     )
 
 

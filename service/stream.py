@@ -16,6 +16,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from indexer.body import WHOLE, Body, BodyError, parse_body
+from indexer.subsequence_search import SUBSEQUENCE_METHODS
 from motion.errors import MotionError, MotionFormatError
 from motion.formats.kinect_jsonl import parse_floor, validate_frame
 from motion.gestures import GestureRecogniser
@@ -46,6 +47,8 @@ class SearchRequest:
     """The floor clip plane of ``hello``, when the client sent one (frames may carry their own)."""
     body: Body = WHOLE
     """The part of the body to match (the ``search`` message's ``body``)."""
+    subsequence: bool = False
+    """Search inside the library's clips (hits with ``start_s`` / ``end_s``)."""
 
 
 @dataclass
@@ -68,6 +71,7 @@ class StreamSession:
     k: int = 10
     method: str | None = None
     body: Body = WHOLE
+    subsequence: bool = False
     name: str = "stream"
     skeleton: str | None = None
     floor: list[float] | None = None
@@ -116,6 +120,15 @@ class StreamSession:
         }
 
     def _hello(self, message: Message) -> list[Message]:
+        body = self.body
+        if "body" in message:  # checked first: a bad body changes nothing
+            try:
+                body = parse_body(message["body"])
+            except BodyError as exc:
+                return [_error(exc.kind, str(exc))]
+        subsequence = message.get("subsequence", self.subsequence)
+        if problem := _subsequence_problem(subsequence, self.method):
+            return [problem]
         fps = message.get("fps")
         if fps is not None:
             if not isinstance(fps, int | float) or isinstance(fps, bool) or not 1 <= fps <= 240:
@@ -132,7 +145,17 @@ class StreamSession:
                 self.floor = parse_floor(message["floor"], _format_error, 1)
             except MotionFormatError as exc:
                 return [_error("BadMessage", exc.reason)]
-        return [{"type": "hello", "fps": self.fps, "skeleton": self.skeleton, "floor": self.floor}]
+        self.body, self.subsequence = body, bool(subsequence)
+        return [
+            {
+                "type": "hello",
+                "fps": self.fps,
+                "skeleton": self.skeleton,
+                "floor": self.floor,
+                "body": self.body.name,
+                "subsequence": self.subsequence,
+            }
+        ]
 
     def _settings(self, message: Message) -> list[Message]:
         k = message.get("k", self.k)
@@ -147,8 +170,20 @@ class StreamSession:
                 body = parse_body(message["body"])
             except BodyError as exc:
                 return [_error(exc.kind, str(exc))]
+        subsequence = message.get("subsequence", self.subsequence)
+        if problem := _subsequence_problem(subsequence, method):
+            return [problem]
         self.k, self.method, self.body = k, method, body
-        return [{"type": "search", "k": self.k, "method": self.method, "body": self.body.name}]
+        self.subsequence = bool(subsequence)
+        return [
+            {
+                "type": "search",
+                "k": self.k,
+                "method": self.method,
+                "body": self.body.name,
+                "subsequence": self.subsequence,
+            }
+        ]
 
     def _frame(self, message: Message) -> tuple[list[Message], SearchRequest | None]:
         start = time.perf_counter()
@@ -262,7 +297,22 @@ class StreamSession:
                 "are needed for a search",
             }
             return [stopped, warning], None
-        return [stopped], SearchRequest(records, self.k, self.method, reason, self.floor, self.body)
+        return [stopped], SearchRequest(
+            records, self.k, self.method, reason, self.floor, self.body, self.subsequence
+        )
+
+
+def _subsequence_problem(value: Any, method: str | None) -> Message | None:
+    """The error message for a bad ``subsequence`` setting (with ``method``), else None."""
+    if not isinstance(value, bool):
+        return _error("BadMessage", "subsequence must be true or false")
+    if value and method is not None and method not in SUBSEQUENCE_METHODS:
+        return _error(
+            "SubsequenceMethod",
+            f"method {method!r} compares whole clips only; subsequence search needs "
+            f"{' or '.join(SUBSEQUENCE_METHODS)}",
+        )
+    return None
 
 
 def _format_error(reason: str, line: int) -> MotionFormatError:

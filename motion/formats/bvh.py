@@ -17,7 +17,9 @@ import warnings
 from collections.abc import Iterator
 from pathlib import Path
 
+import numba
 import numpy as np
+from numpy.typing import NDArray
 
 from motion.clip import ALL_CHANNELS, BvhClip, BvhJoint, FloatArray
 from motion.errors import LimitExceededError, MotionFormatError
@@ -193,6 +195,116 @@ class _HierarchyParser:
             self.joints[index] = BvhJoint(name, parent, offset, channels, end_site)
 
 
+_QUICK_MAX_CHARS = 1 << 20
+
+
+def _quick_hierarchy(lines: list[str], limits: ReadLimits) -> tuple[list[BvhJoint], int] | None:
+    """The hierarchy in the usual layout (one keyword with its values per line) in one pass.
+
+    Returns the joints and the channel count, or None for anything else (another layout, a
+    value that is wrong, a bound reached): then :class:`_HierarchyParser` reads the same
+    lines, token by token, and names what is wrong. Where both succeed they agree.
+
+    It tokenises every line before it reads any, so it takes only a hierarchy of at most
+    :data:`_QUICK_MAX_CHARS` characters (a 512-joint rig is about 80 kB): a longer one is left to
+    the lazy parser, which fails on a hostile one's depth or joint limit before tokenising it.
+    """
+    if sum(map(len, lines)) > _QUICK_MAX_CHARS:
+        return None
+    rows: list[list[str]] = []
+    for line in lines:
+        if "#" in line or "/" in line:
+            line = strip_comment(line)
+        parts = line.replace("{", " { ").replace("}", " } ").split()
+        if parts:
+            rows.append(parts)
+    if not rows or len(rows[0]) != 1 or rows[0][0].upper() != "HIERARCHY":
+        return None
+    joints: list[BvhJoint] = []
+    end_sites: dict[int, FloatArray] = {}
+    open_joints: list[int] = []
+    n_channels = 0
+    i, n_rows = 1, len(rows)
+    while i < n_rows:
+        row = rows[i]
+        head = row[0].upper()
+        if head in ("ROOT", "JOINT"):
+            if (
+                len(row) < 2
+                or (head == "ROOT") != (not open_joints)
+                or "{" in row
+                or "}" in row
+                or len(open_joints) >= limits.max_depth
+                or len(joints) >= limits.max_joints
+                or i + 2 >= n_rows
+                or rows[i + 1] != ["{"]
+            ):
+                return None
+            offset = _quick_offset(rows[i + 2])
+            if offset is None:
+                return None
+            i += 3
+            channels: tuple[str, ...] = ()
+            if i < n_rows and rows[i][0].upper() == "CHANNELS":
+                channels_row = rows[i]
+                count = _whole_number(channels_row[1]) if len(channels_row) > 1 else None
+                if (
+                    count is None
+                    or count > limits.max_channels_per_joint
+                    or len(channels_row) != count + 2
+                ):
+                    return None
+                names = [_CHANNEL_LOOKUP.get(c.lower()) for c in channels_row[2:]]
+                channels = tuple(n for n in names if n is not None)
+                if len(set(channels)) != count:
+                    return None
+                i += 1
+            parent = open_joints[-1] if open_joints else -1
+            open_joints.append(len(joints))
+            joints.append(BvhJoint(" ".join(row[1:]), parent, offset, channels))
+            n_channels += len(channels)
+        elif head == "END":
+            if (
+                len(row) != 2
+                or row[1].upper() != "SITE"
+                or not open_joints
+                or open_joints[-1] in end_sites
+                or i + 3 >= n_rows
+                or rows[i + 1] != ["{"]
+                or rows[i + 3] != ["}"]
+            ):
+                return None
+            site = _quick_offset(rows[i + 2])
+            if site is None:
+                return None
+            end_sites[open_joints[-1]] = site
+            i += 4
+        elif row == ["}"] and open_joints:
+            open_joints.pop()
+            i += 1
+        else:
+            return None
+    if open_joints or not joints:
+        return None
+    for j, site in end_sites.items():
+        joint = joints[j]
+        joints[j] = BvhJoint(joint.name, joint.parent, joint.offset, joint.channels, site)
+    return joints, n_channels
+
+
+def _quick_offset(row: list[str]) -> FloatArray | None:
+    """``OFFSET x y z`` as :meth:`_HierarchyParser._offset` reads it, or None."""
+    if len(row) != 4 or row[0].upper() != "OFFSET":
+        return None
+    try:
+        values = [float(v) for v in row[1:]]
+    except ValueError:
+        return None
+    if not all(math.isfinite(v) for v in values):
+        return None
+    return np.array(values)
+
+
 def _whole_number(token: str) -> int | None:
     """The value of a plain ASCII digit string, else None.
 
@@ -291,6 +403,134 @@ def _convert(
     return block
 
 
+# Powers of ten that a double holds exactly: a mantissa below 2**53 times or divided by one of
+# them is a single correctly rounded operation, the value ``float()`` gives (Clinger's fast path).
+_EXACT_POWERS = np.array([10.0**k for k in range(23)])
+_MAX_EXACT_MANTISSA = 2**53
+_BAIL, _DONE = 0, 1
+
+
+@numba.njit(cache=True, nogil=True)
+def _frames_kernel(
+    buf: NDArray[np.uint8], frames: int, n_channels: int, max_line: int, powers: FloatArray
+) -> tuple[int, FloatArray, NDArray[np.int64]]:
+    """Parse a frame block of ASCII bytes: ``(status, values, slow)``.
+
+    ``status`` is ``_BAIL`` for anything unusual (a row of the wrong width, a token that is not
+    a plain decimal number, more or fewer rows than ``frames``, a long line): the caller then
+    takes the slower paths, which name what is wrong. Numbers with more significant digits
+    than a double holds exactly, or a large exponent, are left to ``float()``: ``slow`` holds
+    ``(flat index, start, end)`` of each, in its first rows.
+    """
+    n = buf.shape[0]
+    values = np.empty((frames, n_channels))
+    total = frames * n_channels
+    slow = np.empty((min(total, 4096) if total > 0 else 1, 3), dtype=np.int64)
+    n_slow = 0
+    row = 0
+    col = 0
+    line_start = 0
+    i = 0
+    while i <= n:
+        c = buf[i] if i < n else 10
+        if c == 10:  # end of a line (or of the block)
+            if i - line_start > max_line:
+                return _BAIL, values, slow[:0]
+            if col:
+                if col != n_channels:
+                    return _BAIL, values, slow[:0]
+                row += 1
+                col = 0
+            i += 1
+            line_start = i
+            continue
+        if c == 32 or c == 9:
+            i += 1
+            continue
+        if c == 35 or (c == 47 and i + 1 < n and buf[i + 1] == 47):  # a comment to line end
+            while i < n and buf[i] != 10:
+                i += 1
+            continue
+        if row >= frames or col >= n_channels:
+            return _BAIL, values, slow[:0]
+        start = i
+        negative = False
+        if c == 43 or c == 45:
+            negative = c == 45
+            i += 1
+        mantissa = 0
+        digits = 0  # significant digits kept in the mantissa
+        exponent = 0
+        seen = 0  # digits of any kind
+        exact = True
+        while i < n and 48 <= buf[i] <= 57:
+            d = buf[i] - 48
+            if mantissa or d:
+                if digits < 18:
+                    mantissa = mantissa * 10 + d
+                    digits += 1
+                else:
+                    exponent += 1
+                    exact = False
+            seen += 1
+            i += 1
+        if i < n and buf[i] == 46:
+            i += 1
+            while i < n and 48 <= buf[i] <= 57:
+                d = buf[i] - 48
+                if mantissa or d:
+                    if digits < 18:
+                        mantissa = mantissa * 10 + d
+                        digits += 1
+                        exponent -= 1
+                    else:
+                        exact = False
+                else:
+                    exponent -= 1
+                seen += 1
+                i += 1
+        if not seen:
+            return _BAIL, values, slow[:0]
+        if i < n and (buf[i] == 101 or buf[i] == 69):
+            i += 1
+            exp_negative = False
+            if i < n and (buf[i] == 43 or buf[i] == 45):
+                exp_negative = buf[i] == 45
+                i += 1
+            exp_digits = 0
+            written = 0
+            while i < n and 48 <= buf[i] <= 57:
+                if written < 100_000:
+                    written = written * 10 + (buf[i] - 48)
+                exp_digits += 1
+                i += 1
+            if not exp_digits:
+                return _BAIL, values, slow[:0]
+            exponent += -written if exp_negative else written
+        if i < n:
+            t = buf[i]
+            if not (t == 32 or t == 9 or t == 10 or t == 35 or t == 47):
+                return _BAIL, values, slow[:0]
+        flat = row * n_channels + col
+        if exact and mantissa < 9007199254740992 and -22 <= exponent <= 22:
+            value = float(mantissa)
+            value = value * powers[exponent] if exponent >= 0 else value / powers[-exponent]
+            values[row, col] = -value if negative else value
+        else:
+            if n_slow == slow.shape[0]:
+                grown = np.empty((min(total, 2 * n_slow), 3), dtype=np.int64)
+                grown[:n_slow] = slow
+                slow = grown
+            slow[n_slow, 0] = flat
+            slow[n_slow, 1] = start
+            slow[n_slow, 2] = i
+            n_slow += 1
+        col += 1
+    if row != frames:
+        return _BAIL, values, slow[:0]
+    return _DONE, values, slow[:n_slow]
+
+
 def _parse_block(
     lines: list[str], start: int, frames: int, n_channels: int, limits: ReadLimits
 ) -> FloatArray | None:
@@ -316,6 +556,33 @@ def _parse_block(
     return values
 
 
+def _parse_kernel(
+    lines: list[str], start: int, frames: int, n_channels: int, limits: ReadLimits
+) -> FloatArray | None:
+    """The frame block through :func:`_frames_kernel`, or None when it bails or when too many
+    numbers need ``float()`` (then ``np.loadtxt`` is faster)."""
+    data = "\n".join(lines[start:]).encode("utf-8")
+    # Never allocate beyond what the text could fill (a row of n values takes 2n characters).
+    if not n_channels or frames > (len(data) + 1) // (2 * n_channels):
+        return None
+    status, values, slow = _frames_kernel(
+        np.frombuffer(data, dtype=np.uint8),
+        frames,
+        n_channels,
+        limits.max_line_chars,
+        _EXACT_POWERS,
+    )
+    if status != _DONE or len(slow) * 8 > values.size:
+        return None
+    if len(slow):
+        flat = values.reshape(-1)
+        for index, begin, end in slow.tolist():
+            flat[index] = float(data[begin:end])
+        if not np.isfinite(flat[slow[:, 0]]).all():
+            return None
+    return values
+
+
 def _parse_values(
     lines: list[str],
     start: int,
@@ -325,9 +592,12 @@ def _parse_values(
     limits: ReadLimits,
     vectorised: bool = True,
 ) -> FloatArray:
-    fast = _parse_block(lines, start, frames, n_channels, limits) if vectorised else None
-    if fast is not None:
-        return fast
+    if vectorised:
+        fast = _parse_kernel(lines, start, frames, n_channels, limits)
+        if fast is None:
+            fast = _parse_block(lines, start, frames, n_channels, limits)
+        if fast is not None:
+            return fast
     # A row of n values takes at least 2n characters with its separators, so a short file that
     # declares many frames cannot make us allocate more than its own text could fill.
     if n_channels:
@@ -411,24 +681,35 @@ def read_bvh(
     """
     text, file = load_text(source, name=name, limits=limits)
     lines = text.split("\n")
+    # Only "m" and "M" upper-case to "M": a line that starts otherwise cannot be MOTION.
     motion_at = next(
-        (i for i, line in enumerate(lines) if strip_comment(line).upper() == "MOTION"), None
+        (
+            i
+            for i, line in enumerate(lines)
+            if line.lstrip().startswith(("M", "m")) and strip_comment(line).upper() == "MOTION"
+        ),
+        None,
     )
     if motion_at is None:
         raise MotionFormatError(
             "no MOTION section (is this a BVH file?)", file=file, line=_last_line(lines)
         )
     first = next((i for i in range(motion_at) if strip_comment(lines[i])), motion_at)
-    tokens = _Tokens(lines[first:motion_at], first + 1, file)
-    if tokens.peek() is None:
-        raise MotionFormatError("no HIERARCHY section before MOTION", file=file, line=motion_at + 1)
-    parser = _HierarchyParser(tokens, limits)
-    joints = parser.parse()
-    frames, frame_time, data_start = _motion_header(
-        lines, motion_at + 1, file, limits, parser.n_channels
-    )
+    quick = _quick_hierarchy(lines[first:motion_at], limits) if vectorised else None
+    if quick is not None:
+        joints, n_channels = quick
+    else:
+        tokens = _Tokens(lines[first:motion_at], first + 1, file)
+        if tokens.peek() is None:
+            raise MotionFormatError(
+                "no HIERARCHY section before MOTION", file=file, line=motion_at + 1
+            )
+        parser = _HierarchyParser(tokens, limits)
+        joints = parser.parse()
+        n_channels = parser.n_channels
+    frames, frame_time, data_start = _motion_header(lines, motion_at + 1, file, limits, n_channels)
     values = _parse_values(
-        lines, data_start, frames, parser.n_channels, file, limits, vectorised=vectorised
+        lines, data_start, frames, n_channels, file, limits, vectorised=vectorised
     )
     return BvhClip(joints=joints, values=values, frame_time=frame_time)
 

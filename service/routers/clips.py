@@ -14,6 +14,7 @@ from fastapi import Path as PathParam
 from fastapi.responses import FileResponse
 from starlette.concurrency import run_in_threadpool
 
+from indexer.body import parse_body
 from indexer.catalog import ClipRecord
 from indexer.methods import Method
 from motion.bvh_export import positions_to_bvh
@@ -26,7 +27,7 @@ from service.deps import IndexDep, SearchKey, SettingsDep
 from service.errors import NotFoundError
 from service.json_body import BoundedJSONRoute
 from service.paths import path_roots, public_path
-from service.routers.common import errors, filter_params
+from service.routers.common import BodyQueryParam, SubsequenceParam, errors, filter_params
 
 router = APIRouter(prefix="/v1/clips", tags=["clips"], route_class=BoundedJSONRoute)
 ClipId = Annotated[int, PathParam(ge=0, le=2**62, description="Clip id")]
@@ -178,6 +179,11 @@ async def get_filmstrip(
     response_model=SearchResponse,
     responses=errors(400, 404, 503),
     summary="Query by example: the clips most like this one",
+    description=(
+        "The clip's own motion as the query, the clip itself left out. `body` restricts the "
+        "matching to a part of the body, and `subsequence` searches inside the clips, as on "
+        "`POST /v1/search`."
+    ),
 )
 def similar(
     clip_id: ClipId,
@@ -187,7 +193,10 @@ def similar(
     filters: Annotated[ClipFilterIn, Depends(filter_params)],
     k: Annotated[int, Query(ge=1, le=1000)] = 20,
     method: Annotated[Method | None, Query(description="Ranking method")] = None,
+    body_part: BodyQueryParam = None,
+    subsequence: SubsequenceParam = False,
 ) -> dict[str, Any]:
+    part = parse_body(body_part)  # a bad part is a 422 before the clip is read
     return search_service.search_similar(
         index=index,
         clip_id=clip_id,
@@ -195,4 +204,6 @@ def similar(
         method=method,
         filters=search_service.clip_filter(filters),
         roots=path_roots(settings),
+        body=part,
+        subsequence=subsequence,
     )

@@ -1,4 +1,4 @@
-"""Pieces several routers share: documented error responses and filter query parameters."""
+"""Pieces several routers share: documented error responses, filter and body parameters."""
 
 from __future__ import annotations
 
@@ -10,12 +10,41 @@ from fastapi.concurrency import run_in_threadpool
 from pydantic import Field
 from starlette.datastructures import UploadFile
 
+from indexer.body import BODY_NAMES
 from mocap_common.settings import Settings
 from motion.formats import MOTION_SUFFIXES
 from schemas.api import ClipFilterIn, ErrorBody
 from service.errors import BadRequestError, PayloadTooLargeError, UnsupportedMediaTypeError
 from service.library_admin import Upload, check_limits, safe_name
 from service.search import query_limits
+
+BodyQueryParam = Annotated[
+    str | None,
+    Query(
+        alias="body",
+        max_length=1000,
+        description=(
+            "Match this part of the body only (docs/retrieval.md, partial-body search): "
+            f"{', '.join(BODY_NAMES)}, or joint weights in [0, 1] such as "
+            "`HandRight=1,ElbowRight=0.5` (joints of the common skeleton, and `root_velocity`). "
+            "Default: the whole body. A bad value is a 422 (`UnknownBodyPart`, `UnknownJoint`, "
+            "`BodyWeight`, `EmptyBody`, or `BodyMethod` with an STPM or bag-of-codes method)."
+        ),
+    ),
+]
+"""The ``body`` query parameter of the search routes."""
+
+SubsequenceParam = Annotated[
+    bool,
+    Query(
+        description=(
+            "Search inside the clips (docs/retrieval.md, subsequence search): each hit is the "
+            "best stretch of a clip, with `start_s` and `end_s`. With a whole-clip method "
+            "(`stpm`, `stpm+band-dtw`, `bag-of-codes`) a 422 `SubsequenceMethod`."
+        ),
+    ),
+]
+"""The ``subsequence`` query parameter of the search routes."""
 
 
 def errors(*codes: int) -> dict[int | str, dict[str, Any]]:

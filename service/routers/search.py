@@ -11,7 +11,7 @@ from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import UploadFile
 
-from indexer.body import BODY_NAMES, Body, parse_body
+from indexer.body import Body, parse_body
 from indexer.methods import Method
 from schemas.api import ClipFilterIn, FramesSearchRequest, SearchResponse
 from service import search as search_service
@@ -19,23 +19,7 @@ from service.deps import IndexDep, SearchKey, SettingsDep, StateDep
 from service.errors import BadRequestError, InvalidRequestError, UnsupportedMediaTypeError
 from service.json_body import BoundedJSONRoute
 from service.paths import path_roots
-from service.routers.common import errors, filter_params
-
-BodyQueryParam = Annotated[
-    str | None,
-    Query(
-        alias="body",
-        max_length=1000,
-        description=(
-            "Match this part of the body only (docs/retrieval.md, partial-body search): "
-            f"{', '.join(BODY_NAMES)}, or joint weights in [0, 1] such as "
-            "`HandRight=1,ElbowRight=0.5` (joints of the common skeleton, and `root_velocity`). "
-            "Default: the whole body. A bad value is a 422 (`UnknownBodyPart`, `UnknownJoint`, "
-            "`BodyWeight`, `EmptyBody`, or `BodyMethod` with an STPM or bag-of-codes method)."
-        ),
-    ),
-]
-"""The ``body`` query parameter of the search routes."""
+from service.routers.common import BodyQueryParam, SubsequenceParam, errors, filter_params
 
 router = APIRouter(prefix="/v1", tags=["search"], route_class=BoundedJSONRoute)
 
@@ -101,8 +85,9 @@ async def _upload(
         "Send a motion file as multipart (`file`, and for an AMC file its ASF skeleton as "
         "`skeleton`) or Kinect frames as JSON "
         "(`FramesSearchRequest`). `score` is a distance: lower is more similar. Query "
-        "parameters apply to both; a JSON body's own `k`, `method` and `filters` take precedence. "
-        "`body` restricts the matching to a part of the body (`arms`, `right-arm`, …)."
+        "parameters apply to both; a JSON body's own `k`, `method`, `filters` and `body` take "
+        "precedence. `body` restricts the matching to a part of the body (`arms`, `right-arm`, "
+        "…)."
     ),
 )
 async def search(
@@ -115,6 +100,7 @@ async def search(
     k: Annotated[int, Query(ge=1, le=1000, description="Results to return")] = 20,
     method: Annotated[Method | None, Query(description="Ranking method")] = None,
     body_part: BodyQueryParam = None,
+    subsequence: SubsequenceParam = False,
 ) -> dict[str, Any]:
     part = parse_body(body_part)  # a bad part is a 422 before the upload is read
     limits = search_service.query_limits(settings)
@@ -135,6 +121,7 @@ async def search(
             limits=limits,
             roots=path_roots(settings),
             body=part,
+            subsequence=subsequence,
         )
     if content_type == "application/json":
         raw = search_service.parse_json(await request.body(), name="body")
@@ -145,6 +132,8 @@ async def search(
         state.metrics.queries.labels("frames").inc()
         records = [f.model_dump() for f in body.frames]
         chosen_filters = body.filters if body.filters is not None else filters
+        if body.body is not None:  # the body's own part wins, as its k, method and filters do
+            part = parse_body(body.body)
         return await run_in_threadpool(
             _search_frames,
             index=index,
@@ -156,6 +145,7 @@ async def search(
             limits=limits,
             roots=path_roots(settings),
             body=part,
+            subsequence=subsequence if body.subsequence is None else body.subsequence,
         )
     raise UnsupportedMediaTypeError(
         f"content type {content_type or '(none)'}: send multipart/form-data or application/json"
@@ -173,6 +163,7 @@ def _search_frames(
     limits: Any,
     roots: Sequence[Path],
     body: Body,
+    subsequence: bool,
 ) -> dict[str, Any]:
     motion = search_service.motion_from_frames(records, fps=fps, limits=limits, name="body")
     return search_service.run_search(
@@ -184,6 +175,7 @@ def _search_frames(
         query={"name": "frames"},
         roots=roots,
         body=body,
+        subsequence=subsequence,
     )
 
 

@@ -215,6 +215,7 @@ def _search(index: Any, request: SearchRequest, state: AppState) -> dict[str, An
         k=request.k,
         method=request.method,
         body=request.body,
+        subsequence=request.subsequence,
         query={"name": "capture", "reason": request.reason},
         roots=path_roots(state.settings),
     )

@@ -21,6 +21,7 @@ from indexer.body import (
 from indexer.engine import BodyQuery, Ranker, RankingParams, RetrievalModel
 from indexer.features import FrameFeatures
 from indexer.library_index import LibraryIndex, load_clip
+from indexer.sequences import SequenceEncoder
 from indexer.weighted_steps import body_embeddings
 from motion import skeleton
 from motion.normalise import NormalisedMotion
@@ -103,7 +104,10 @@ def library(
     out = Path(tmp_path_factory.mktemp("lib"))
     clips = generate_library(out, clips_per_class=4, seed=2)
     motions = [read_normalised(c.path, mode="clip") for c in clips]
-    model = RetrievalModel.fit(motions)
+    # This file's premise: a whole-body query with punch arms and kick legs ranks with the
+    # kicks. The centred stance (issue 13) subtracts the legs' mean posture, and the generated
+    # clips then rank by their arms, so the premise is tested without it.
+    model = RetrievalModel.fit(motions, sequences=SequenceEncoder(stance_centring=0.0))
     return motions, [model.encode(m) for m in motions], [c.label for c in clips], model
 
 

@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from indexer.features import LEGACY_VELOCITY, FrameFeatures
+from indexer.features import LEG_COLUMNS, LEG_JOINTS, LEGACY_VELOCITY, FrameFeatures
+from motion import skeleton
 from motion.normalise import NormalisedMotion
 from motion.pipeline import read_normalised
 from motion.sample_data import generate_library
@@ -56,6 +57,7 @@ def test_a_slow_walk_keeps_most_of_the_velocity_feature(walk: NormalisedMotion) 
     assert magnitude(linear, _slowed(walk, 3.0)) / magnitude(linear, walk) == pytest.approx(
         1 / 3, rel=1e-6
     )
+    assert features.velocity_cap_cm is not None
     assert np.linalg.norm(features.velocity(walk), axis=1).max() <= features.velocity_cap_cm + 1e-9
 
 
@@ -82,3 +84,52 @@ def test_heading_frame_velocity_points_forward_for_a_forward_walk(
         valid=walk.valid[:1],
     )
     assert FrameFeatures().velocity(one_frame).shape == (1, 3)
+
+
+def _legs_apart(motion: NormalisedMotion, cm: float) -> NormalisedMotion:
+    """The same motion with a stance ``cm`` wider: every leg joint moved out sideways."""
+    positions = np.array(motion.positions)
+    for j in LEG_JOINTS:
+        side = 1.0 if skeleton.JOINTS[j].endswith("Left") else -1.0
+        positions[:, j, 0] += side * cm / 2
+    return dataclasses.replace(motion, positions=positions)
+
+
+def test_the_centred_stance_ignores_how_wide_the_legs_stand(walk: NormalisedMotion) -> None:
+    centred, raw = FrameFeatures(stance_centring=1.0), FrameFeatures()
+    wide = _legs_apart(walk, 20.0)
+    np.testing.assert_allclose(centred.positions(wide), centred.positions(walk), atol=1e-9)
+    assert np.abs(raw.positions(wide) - raw.positions(walk)).max() == pytest.approx(10.0)
+    out, flat = centred.positions(walk), raw.positions(walk)
+    np.testing.assert_allclose(out[:, LEG_COLUMNS].mean(axis=0), 0.0, atol=1e-9)
+    # the legs keep their movement about the stance, the rest of the body is untouched
+    np.testing.assert_allclose(np.diff(out, axis=0), np.diff(flat, axis=0), atol=1e-9)
+    others = np.setdiff1d(np.arange(60), LEG_COLUMNS)
+    np.testing.assert_array_equal(out[:, others], flat[:, others])
+    half = FrameFeatures(stance_centring=0.5).positions(walk)
+    np.testing.assert_allclose(half, (out + flat) / 2, atol=1e-9)
+
+
+def test_capped_joint_velocities_are_linear_when_slow_and_bounded_when_fast(
+    walk: NormalisedMotion,
+) -> None:
+    linear = FrameFeatures(joint_velocity_s=0.3).joint_velocities(walk).reshape(-1, 3)
+    capped = (
+        FrameFeatures(joint_velocity_s=0.3, joint_velocity_cap_cm=5.0)
+        .joint_velocities(walk)
+        .reshape(-1, 3)
+    )
+    size = np.linalg.norm(linear, axis=1)
+    assert size.max() > 10.0  # the walk's feet move fast enough for the cap to matter
+    assert np.linalg.norm(capped, axis=1).max() <= 5.0 + 1e-9
+    slow = (size > 0) & (size < 0.5)
+    np.testing.assert_allclose(capped[slow], linear[slow], rtol=0.01)
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [{"stance_centring": 1.5}, {"stance_centring": -0.1}, {"joint_velocity_cap_cm": 0.0}],
+)
+def test_meaningless_feature_parameters_are_refused(bad: dict[str, float]) -> None:
+    with pytest.raises(ValueError, match=next(iter(bad))):
+        FrameFeatures(**bad).validate()  # type: ignore[arg-type]

@@ -76,12 +76,12 @@ def test_msr_action3d_cross_subject_beats_dtw(shared_data: Path, tmp_path: Path)
     # 567 recordings; one is empty in every frame and is left out (and listed)
     assert r["n_clips"] == 566 and r["n_classes"] == 20
     assert r["protocol"] == "cross-group"
-    # issue 13 asks for +0.03 over DTW; +0.017 holds (docs/retrieval.md)
-    assert r["map"] >= r["baselines"]["dtw"]["map"] + 0.01
+    # issue 13: +0.03 over DTW (measured 0.564 against 0.531, docs/retrieval.md)
+    assert r["map"] >= r["baselines"]["dtw"]["map"] + 0.03
 
 
 def test_utkinect_leave_one_out_beats_dtw(shared_data: Path, tmp_path: Path) -> None:
     r = _eval(shared_data / "utkinect-action3d" / "segments", out=tmp_path)
     assert r["n_clips"] == 100 and r["n_classes"] == 10
-    # issue 13 asks for +0.03 over DTW; +0.022 holds (docs/retrieval.md)
-    assert r["map"] >= r["baselines"]["dtw"]["map"] + 0.01
+    # issue 13: +0.03 over DTW (measured 0.801 against 0.770, docs/retrieval.md)
+    assert r["map"] >= r["baselines"]["dtw"]["map"] + 0.03

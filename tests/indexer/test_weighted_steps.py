@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from indexer.band_dtw import SequenceStore, band_dtw
-from indexer.library_index import LibraryIndex
+from indexer.library_index import LibraryIndex, build_index, read_labels
+from indexer.sequences import SequenceEncoder
 from indexer.weighted_steps import QueryReliability
 from motion import skeleton
 from motion.formats.bvh import read_bvh
@@ -73,12 +74,19 @@ def _top1_with_lost_legs(lib: Path, index: Path, *, weigh: bool) -> float:
     return right / len(files)
 
 
-def test_legs_the_sensor_lost_do_not_decide_the_class(built: tuple[Path, Path]) -> None:
+def test_legs_the_sensor_lost_do_not_decide_the_class(
+    built: tuple[Path, Path], tmp_path: Path
+) -> None:
     lib, index = built
-    weighted = _top1_with_lost_legs(lib, index, weigh=True)
-    unweighted = _top1_with_lost_legs(lib, index, weigh=False)
-    assert weighted >= 0.9  # measured 0.96
-    assert unweighted <= 0.5  # measured 0.33: without the weights, the lost legs decide
+    assert _top1_with_lost_legs(lib, index, weigh=True) >= 0.9  # the default
+    # The default's centred stance alone discounts legs snapped to the pelvis in part (unweighted
+    # 0.83); without it, only the weights keep the lost legs from deciding the class.
+    before = tmp_path / "index"
+    features_before = SequenceEncoder(joint_velocity_s=0.0, stance_centring=0.0)
+    labels = read_labels(lib / "labels.csv", "label")
+    build_index([lib], before, labels=labels, sequences=features_before, progress=False)
+    assert _top1_with_lost_legs(lib, before, weigh=True) >= 0.9  # measured 0.96
+    assert _top1_with_lost_legs(lib, before, weigh=False) <= 0.5  # measured 0.33
 
 
 def test_derived_joints_of_a_cut_skeleton_count_less_and_it_finds_its_clip(
@@ -98,5 +106,6 @@ def test_derived_joints_of_a_cut_skeleton_count_less_and_it_finds_its_clip(
         hits, _ = library.search(query, k=3)
     assert reliability is not None
     hands = [skeleton.INDEX["HandLeft"], skeleton.INDEX["HandRight"]]
-    assert reliability.basis.shape[1] == 3 * len(hands)  # their coordinates, nothing else
+    # their coordinates and velocities, nothing else
+    assert reliability.basis.shape[1] == 2 * 3 * len(hands)
     assert hits[0].source_path.endswith("wave_02.bvh")

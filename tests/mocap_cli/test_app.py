@@ -100,14 +100,10 @@ def test_index_build_search_info_and_remove(mocap: Mocap, library: Path, tmp_pat
     assert bench.returncode == 0, bench.stderr
     figures = json.loads(bench.stdout)
     assert figures["clips"] == 40 and 0.0 <= figures["recall_at_20"] <= 1.0
-    for key in (
-        "p50_ms",
-        "p99_ms",
-        "exact_p50_ms",
-        "weighted_search_p50_ms",
-        "bytes_per_clip_disk",
-    ):
-        assert figures[key] > 0
+    for side in ("flat", "ivf_timing", "exhaustive"):
+        assert figures[side]["p50_ms"] > 0 and figures[side]["p99_ms"] > 0
+    assert figures["weighted_search_p50_ms"] > 0
+    assert figures["memory"]["disk_bytes_per_clip"] > 0
     removed = mocap("index", "remove", str(found["results"][0]["id"]), "--index", index)
     assert removed.returncode == 0, removed.stderr
     assert json.loads(mocap("index", "info", "--index", index).stdout)["clips"] == 15

@@ -12,6 +12,12 @@ def test_the_report_has_both_chains_stages_ratio_and_target() -> None:
         assert set(report[chain]) == {*STAGES, "total", "read_kinematics"}
         assert all(v > 0 for v in report[chain].values())
     assert report["ratio_total"] > 0 and report["ratio_read_kinematics"] > 0
+    best = report["best_of_repeats_total_ms"]
+    assert set(best) == {"fast", "baseline"} and all(v > 0 for v in best.values())
+    ratio = best["baseline"] / best["fast"]  # of the rounded figures: equal to 0.01
+    assert abs(report["ratio_total_best_of_repeats"] - ratio) < 0.011
+    assert set(report["cpu_total_ms"]) == {"fast", "baseline"}
+    assert all(v > 0 for v in report["cpu_total_ms"].values()) and report["ratio_total_cpu"] > 0
     # Both chains normalise to the same frames.
     assert report["max_abs_difference"] < 1e-9
     assert set(report["targets"]) == {"read_normalise_ge_3x"}

@@ -302,3 +302,14 @@ def test_expmap_from_euler_and_from_quaternion_agree() -> None:
         euler_to_expmap(angles, "YXZ"),
         atol=1e-12,
     )
+
+
+def test_warm_up_compiles_the_reading_kernels() -> None:
+    from motion.formats.bvh import _frames_kernel
+    from motion.kinematics import _fk_kernel
+    from motion.normalise import _retarget_kernel
+    from motion.pipeline import warm_up
+
+    warm_up()
+    for kernel in (_frames_kernel, _fk_kernel, _retarget_kernel):
+        assert kernel.signatures, kernel

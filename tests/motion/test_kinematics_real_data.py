@@ -90,3 +90,26 @@ def test_every_bvh_file_reads_with_the_right_frame_count() -> None:
         if not np.isfinite(clip.values).all():
             problems.append(f"{path}: non-finite values")
     assert not problems, "\n".join(problems)
+
+
+def test_the_fast_read_chain_equals_the_baseline_chain_on_real_clips() -> None:
+    """``mocap bench read``'s two chains on every 10th take of Bandai-Namco dataset 2, every
+    20th of dataset 1 and the CMU clips: the same values bit for bit, the same normalised
+    frames to 1e-9 cm."""
+    from motion.bench_read import _chain
+
+    paths = sorted((BANDAI / "dataset-2" / "data").glob("*.bvh"))[::10]
+    paths += sorted((BANDAI / "dataset-1" / "data").glob("*.bvh"))[::20]
+    paths += [CMU / name for name in CMU_CLIPS]
+    assert len(paths) >= 30
+    for path in paths:
+        data = path.read_bytes()
+        fast, baseline = read_bvh(data), read_bvh(data, vectorised=False)
+        assert fast.values.tobytes() == baseline.values.tobytes(), path.name
+        assert [(j.name, j.parent, j.channels) for j in fast.joints] == [
+            (j.name, j.parent, j.channels) for j in baseline.joints
+        ]
+        got, _ = _chain(data, vectorised=True, euler="numba")
+        want, _ = _chain(data, vectorised=False, euler="scipy")
+        assert np.abs(got.positions - want.positions).max() < 1e-9, path.name
+        assert np.abs(got.root_trajectory - want.root_trajectory).max() < 1e-9, path.name

@@ -34,6 +34,7 @@ EXPECTED_STATUS = {
     "BodyWeight": 422,
     "EmptyBody": 422,
     "BodyMethod": 422,
+    "SubsequenceMethod": 422,
     "TooShort": 422,
     "LimitExceeded": 413,
     "Motion": 422,

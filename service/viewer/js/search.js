@@ -5,18 +5,24 @@ import { clipMotion, showResults } from "./results.js";
 
 const results = () => document.getElementById("search-results");
 const k = () => Math.max(1, Math.min(20, Number(document.getElementById("search-k").value) || 5));
+// The query string of a search: k, and the part of the body unless it is the whole body.
+const params = () => {
+  const body = document.getElementById("search-body").value;
+  return `k=${k()}` + (body && body !== "whole" ? `&body=${encodeURIComponent(body)}` : "");
+};
 
 function summary(body, what) {
-  const t = body.timings_ms ? ` in ${Math.round(body.timings_ms.total ?? 0)} ms` : "";
+  const t = body.timings_ms ? ` in ${Math.round(body.timings_ms.total_ms ?? 0)} ms` : "";
+  const part = body.query?.body ? `, ${body.query.body.name} only` : "";
   document.getElementById("search-summary").textContent =
-    `${body.results.length} clips most like ${what} (${body.method}${t}); score is a distance, lower is closer`;
+    `${body.results.length} clips most like ${what} (${body.method}${part}${t}); score is a distance, lower is closer`;
 }
 
 export async function queryByClip(id) {
   location.hash = "#search";
   status(`searching like clip ${id}…`);
   const [body, motion, clip] = await Promise.all([
-    getJSON(`/v1/clips/${id}/similar?k=${k()}`), clipMotion(id), getJSON(`/v1/clips/${id}`),
+    getJSON(`/v1/clips/${id}/similar?${params()}`), clipMotion(id), getJSON(`/v1/clips/${id}`),
   ]);
   summary(body, `clip ${id}`);
   await showResults(results(), {
@@ -33,7 +39,7 @@ export async function queryByFile(file) {
   location.hash = "#search";
   status(`searching like ${file.name}…`);
   const [body, motion] = await Promise.all([
-    postFile(`/v1/search?k=${k()}`, file), postFile("/viewer/motion", file),
+    postFile(`/v1/search?${params()}`, file), postFile("/viewer/motion", file),
   ]);
   summary(body, file.name);
   const bvh = async () => {

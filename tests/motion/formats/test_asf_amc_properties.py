@@ -29,6 +29,7 @@ from motion.formats.asf_amc import (
     read_asf_amc,
 )
 from motion.kinematics import forward_kinematics
+from motion.pipeline import warm_up
 from tests.motion.formats.test_asf_amc import SMALL_AMC, SMALL_ASF
 from tests.support import fuzzing
 from tests.support.asf_amc import CMU_BONES, amc_text, asf_text, random_frames
@@ -41,6 +42,14 @@ CMU_ASF = asf_text().encode()
 CMU_AMC = amc_text(random_frames(CMU_BONES, 3, seed=1)).encode()
 CMU_SKELETON = read_asf(CMU_ASF)
 SMALL_SKELETON = read_asf(SMALL_ASF.encode())
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _compiled_kernels() -> None:
+    """FK's numba kernel compiled (or loaded from numba's cache) before any example is timed
+    against the deadline: a cold compile takes seconds."""
+    warm_up()
+
 
 # ----------------------------------------------------------------------------- (a) round trip
 

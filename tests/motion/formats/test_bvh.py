@@ -13,6 +13,7 @@ import pytest
 
 from motion.clip import BvhClip, BvhJoint
 from motion.errors import LimitExceededError, MotionFormatError
+from motion.formats import bvh as bvh_module
 from motion.formats.bvh import format_bvh, read_bvh, write_bvh
 from motion.limits import DEFAULT_LIMITS, ReadLimits
 
@@ -822,3 +823,79 @@ def test_the_writer_refuses_non_finite_values_and_misshapen_tables() -> None:
     clip.values = np.zeros((2, 1))
     with pytest.raises(ValueError, match="columns"):
         format_bvh(clip)
+
+
+# ----------------------------------------------------------------------------- fast paths
+
+
+def test_the_usual_layout_is_read_by_the_one_pass_hierarchy_reader() -> None:
+    """The sample's hierarchy (and a written clip's) never reaches the token-by-token parser,
+    and gives the clip it gives."""
+    for text in (SAMPLE, format_bvh(SAMPLE_CLIP)):
+        lines = text.split("\n")
+        quick = bvh_module._quick_hierarchy(lines[: lines.index("MOTION")], DEFAULT_LIMITS)
+        assert quick is not None
+        joints, n_channels = quick
+        assert n_channels == 9
+        assert_clips_identical(
+            BvhClip(joints, SAMPLE_CLIP.values, SAMPLE_CLIP.frame_time), SAMPLE_CLIP
+        )
+
+
+@pytest.mark.parametrize(
+    "edit",
+    [
+        lambda t: t.replace("OFFSET 1 2 3", "OFFSET 1 2\n3"),  # another layout
+        lambda t: t.replace("ROOT Hips\n{", "ROOT Hips {"),
+        lambda t: t.replace("JOINT Spine", "JOINT"),  # wrong: the slow parser names it
+        lambda t: t.replace("OFFSET 0 10 0", "OFFSET 0 nan 0"),
+    ],
+)
+def test_other_layouts_and_errors_leave_the_one_pass_reader(edit: Callable[[str], str]) -> None:
+    lines = edit(SAMPLE).split("\n")
+    assert bvh_module._quick_hierarchy(lines[: lines.index("MOTION")], DEFAULT_LIMITS) is None
+
+
+def test_exporter_style_decimals_are_parsed_by_the_numba_kernel_bit_for_bit() -> None:
+    rng = np.random.default_rng(7)
+    table = np.round(rng.uniform(-400, 400, size=(40, 9)), 6)
+    rows = [" ".join(f"{v:.6f}" for v in row) for row in table]
+    rows[3] = rows[3].replace(" ", "\t", 2) + "  # a comment"
+    rows.insert(5, "")
+    fast = bvh_module._parse_kernel(rows, 0, 40, 9, DEFAULT_LIMITS)
+    assert fast is not None
+    np.testing.assert_array_equal(fast, np.array([[float(f"{v:.6f}") for v in r] for r in table]))
+    header = SAMPLE[: SAMPLE.index("Frames:")] + "Frames: 40\nFrame Time: 0.01\n"
+    data = (header + "\n".join(rows) + "\n").encode()
+    assert_same_floats(read_bvh(data).values, read_bvh(data, vectorised=False).values)
+
+
+def test_a_few_long_mantissas_go_to_float_and_many_to_loadtxt() -> None:
+    rows = ["0.1 0.30000000000000004 2.5 1 2 3 4 5 6"] + ["1.5 2 3 4 5 6 7 8 9"] * 15
+    fast = bvh_module._parse_kernel(rows, 0, 16, 9, DEFAULT_LIMITS)
+    assert fast is not None and fast[0, 1] == 0.30000000000000004
+    many = ["0.30000000000000004 " * 8 + "1"] * 4
+    assert bvh_module._parse_kernel(many, 0, 4, 9, DEFAULT_LIMITS) is None
+
+
+@pytest.mark.parametrize(
+    ("bad", "reason"),
+    [("8O.0367", "not a number"), ("1e999", "NaN or infinite"), ("1.0 2.0", "has 10 values")],
+)
+def test_a_bad_value_in_an_exporter_style_block_still_names_its_line(bad: str, reason: str) -> None:
+    rows = [" ".join(["80.036700"] * 9)] * 30
+    rows[17] = rows[17].replace("80.036700", bad, 1)
+    header = SAMPLE[: SAMPLE.index("Frames:")] + "Frames: 30\nFrame Time: 0.01\n"
+    err = read_error(header + "\n".join(rows) + "\n")
+    assert_located(err, 19 + 17)
+    assert reason in err.reason
+
+
+def test_a_hierarchy_over_the_one_pass_size_is_left_to_the_lazy_parser() -> None:
+    lines = SAMPLE.split("\n")
+    hierarchy = lines[: lines.index("MOTION")]
+    padded = [*hierarchy[:1], " " * bvh_module._QUICK_MAX_CHARS, *hierarchy[1:]]
+    assert bvh_module._quick_hierarchy(hierarchy, DEFAULT_LIMITS) is not None
+    assert bvh_module._quick_hierarchy(padded, DEFAULT_LIMITS) is None
+    text = "\n".join(padded) + SAMPLE[SAMPLE.index("\nMOTION") :]
+    assert_clips_identical(read_text(text), SAMPLE_CLIP)  # the lazy parser reads it the same

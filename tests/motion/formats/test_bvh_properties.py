@@ -22,11 +22,20 @@ from motion.clip import ALL_CHANNELS, BvhClip, BvhJoint
 from motion.errors import MotionFormatError
 from motion.formats.bvh import format_bvh, read_bvh
 from motion.kinematics import END_SITE_SUFFIX, forward_kinematics, global_transforms
+from motion.pipeline import warm_up
 from tests.support import fuzzing
 
 MEMORY_CAP = 64 * 2**20  # bytes traced while reading one input, at most...
 MEMORY_PER_INPUT_BYTE = 100  # ...and no more than 1 MB plus this many bytes per input byte
 DEADLINE_MS = 2000
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _compiled_kernels() -> None:
+    """The reader's and FK's numba kernels compiled (or loaded from numba's cache) before any
+    example is timed against the deadline: a cold compile takes seconds."""
+    warm_up()
+
 
 # ----------------------------------------------------------------------------- strategies
 
@@ -262,14 +271,68 @@ def _outcome(data: bytes, *, vectorised: bool) -> tuple[str, object]:
         clip = read_bvh(data, name="fuzz.bvh", vectorised=vectorised)
     except MotionFormatError as exc:
         return "error", (type(exc).__name__, str(exc))
-    return "clip", clip.values.tobytes()
+    joints = [
+        (
+            j.name,
+            j.parent,
+            j.offset.tobytes(),
+            j.channels,
+            None if j.end_site is None else j.end_site.tobytes(),
+        )
+        for j in clip.joints
+    ]
+    return "clip", (clip.values.shape, clip.values.tobytes(), joints, clip.frame_time)
 
 
 @settings(FUZZ_SETTINGS, max_examples=400)
 @given(data=mutated_files())
-def test_the_vectorised_frame_block_reads_as_the_line_by_line_parser_does(data: bytes) -> None:
-    """Same values bit for bit, or the same error at the same line: a block np.loadtxt cannot
-    take whole goes to the line-by-line parser."""
+def test_the_vectorised_reader_reads_as_the_line_by_line_parser_does(data: bytes) -> None:
+    """Same hierarchy and values bit for bit, or the same error at the same line: a hierarchy
+    the one-pass reader does not take, or a frame block the numba parser and np.loadtxt do not
+    take whole, goes to the token-by-token and line-by-line parsers."""
+    assert _outcome(data, vectorised=True) == _outcome(data, vectorised=False)
+
+
+# Values as exporters write them (short decimals, the numba parser's exact path) and the ones
+# it leaves to float() or to the slower paths: long mantissas, big exponents, odd spellings.
+FRAME_VALUES = [
+    b"0.000000", b"-0.000000", b"-0.872149", b"80.0367", b"12", b"-7", b"+3.5", b".5", b"5.",
+    b"-.25", b"1e3", b"1E-3", b"2.5e+02", b"-1e-22", b"1e22", b"1e23", b"3e-25", b"0e999",
+    b"0.30000000000000004", b"123456789012345678901", b"9007199254740993", b"1e309", b"-1e999",
+    b"nan", b"inf", b"1_0", b"0x10", b".", b"-", b"e5", b"1e", b"1e+", b"1.2.3", b"1-2", b"00012",
+    b"0.0000000000000000000000001", "١".encode(), b"\xa0", "\u00a0".encode(),
+    b"1/2", b"#", b"//", b"/",
+]  # fmt: skip
+FRAME_SEPARATORS = [b" ", b" ", b" ", b"\t", b"  "]
+FRAME_ENDS = [b"\n", b"\n", b"\n", b"\r\n", b" \n", b"\n\n", b" # note\n", b"// x\n", b""]
+
+
+@st.composite
+def frame_blocks(draw: st.DrawFn) -> bytes:
+    """A small hierarchy and a frame block of mostly well-formed rows, some of them odd."""
+    width = draw(st.integers(1, 4))
+    channels = " ".join(["Xposition", "Yposition", "Zposition", "Zrotation"][:width])
+    rows = []
+    for _ in range(draw(st.integers(0, 5))):
+        count = width if draw(st.integers(0, 9)) else draw(st.integers(0, width + 1))
+        good = st.sampled_from(FRAME_VALUES[:18])
+        values = [
+            draw(good if draw(st.integers(0, 7)) else st.sampled_from(FRAME_VALUES))
+            for _ in range(count)
+        ]
+        seps = [draw(st.sampled_from(FRAME_SEPARATORS)) for _ in values]
+        row = b"".join(s + v for s, v in zip(seps, values, strict=True))
+        rows.append(row + draw(st.sampled_from(FRAME_ENDS)))
+    declared = len(rows) if draw(st.integers(0, 5)) else draw(st.integers(0, 6))
+    return (
+        f"HIERARCHY\nROOT r\n{{\n OFFSET 0 0 0\n CHANNELS {width} {channels}\n}}\n"
+        f"MOTION\nFrames: {declared}\nFrame Time: 0.01\n"
+    ).encode() + b"".join(rows)
+
+
+@settings(FUZZ_SETTINGS, max_examples=600)
+@given(data=frame_blocks())
+def test_the_numba_frame_parser_reads_as_the_line_by_line_parser_does(data: bytes) -> None:
     assert _outcome(data, vectorised=True) == _outcome(data, vectorised=False)
 
 

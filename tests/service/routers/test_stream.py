@@ -131,7 +131,56 @@ def test_a_search_message_sets_the_body_part(live: LiveServer) -> None:
     errors = [m for m in got if m["type"] == "error"]
     assert [e["error"] for e in errors] == ["UnknownBodyPart", "BodyWeight"]
     settings = [m for m in got if m["type"] == "search"]
-    assert settings == [{"type": "search", "k": 2, "method": None, "body": "arms"}]
+    assert settings == [
+        {"type": "search", "k": 2, "method": None, "body": "arms", "subsequence": False}
+    ]
+    results = got[-1]
+    assert results["query"]["body"]["name"] == "arms"
+    assert len(results["results"]) == 2 and results["results"][0]["label"] == "clap"
+
+
+def test_a_hello_message_sets_the_body_part(live: LiveServer) -> None:
+    records = kinect_records(live.library / "clap_01.bvh")
+
+    async def run() -> list[Any]:
+        async with connect(_url(live)) as ws:
+            await ws.recv()
+            await ws.send(json.dumps({"type": "hello", "fps": 25, "body": "torso"}))
+            await ws.send(json.dumps({"type": "hello", "body": {"Tail": 1}}))
+            await ws.send(msgpack.packb({"type": "hello", "body": {"HandRight": 3}}))
+            await ws.send(json.dumps({"type": "hello", "body": "HandRight=0"}))
+            await ws.send(json.dumps({"type": "hello", "fps": 30, "body": "arms"}))
+            await ws.send(json.dumps({"type": "search", "k": 2}))
+            await ws.send(json.dumps({"type": "capture", "action": "start"}))
+            await _send_frames(ws, records)
+            await ws.send(json.dumps({"type": "capture", "action": "stop"}))
+            return await _receive_until(ws, "results")
+
+    got = asyncio.run(run())
+    errors = [m for m in got if m["type"] == "error"]
+    assert [e["error"] for e in errors] == [
+        "UnknownBodyPart",
+        "UnknownJoint",
+        "BodyWeight",
+        "EmptyBody",
+    ]
+    assert all(e["detail"] for e in errors)
+    hellos = [m for m in got if m["type"] == "hello"]
+    # A bad body changes nothing (the first hello's fps of 25 was not applied either).
+    assert hellos == [
+        {
+            "type": "hello",
+            "fps": 30.0,
+            "skeleton": None,
+            "floor": None,
+            "body": "arms",
+            "subsequence": False,
+        }
+    ]
+    settings = [m for m in got if m["type"] == "search"]
+    assert settings == [
+        {"type": "search", "k": 2, "method": None, "body": "arms", "subsequence": False}
+    ]
     results = got[-1]
     assert results["query"]["body"]["name"] == "arms"
     assert len(results["results"]) == 2 and results["results"][0]["label"] == "clap"
@@ -241,3 +290,34 @@ def test_connections_beyond_the_limit_are_refused_with_1013(tight: LiveServer) -
                 return info.value.rcvd.code if info.value.rcvd else None
 
     assert asyncio.run(run()) == 1013
+
+
+def test_the_stream_searches_inside_clips_when_asked(live: LiveServer) -> None:
+    records = kinect_records(live.library / "wave_01.bvh")
+
+    async def run() -> list[Any]:
+        async with connect(_url(live)) as ws:
+            await ws.recv()
+            await ws.send(json.dumps({"type": "hello", "subsequence": "yes"}))
+            await ws.send(json.dumps({"type": "search", "method": "stpm", "subsequence": True}))
+            await ws.send(json.dumps({"type": "hello", "subsequence": True}))
+            await ws.send(json.dumps({"type": "search", "method": "bag-of-codes"}))
+            await ws.send(json.dumps({"type": "search", "k": 3}))
+            await ws.send(json.dumps({"type": "capture", "action": "start"}))
+            await _send_frames(ws, records[: len(records) // 3])
+            await ws.send(json.dumps({"type": "capture", "action": "stop"}))
+            return await _receive_until(ws, "results")
+
+    got = asyncio.run(run())
+    errors = [m["error"] for m in got if m["type"] == "error"]
+    assert errors == ["BadMessage", "SubsequenceMethod", "SubsequenceMethod"]
+    hellos = [m for m in got if m["type"] == "hello"]
+    assert [h["subsequence"] for h in hellos] == [True]
+    settings = [m for m in got if m["type"] == "search"]
+    assert settings == [
+        {"type": "search", "k": 3, "method": None, "body": "whole", "subsequence": True}
+    ]
+    results = got[-1]
+    assert results["query"]["subsequence"] is True and len(results["results"]) == 3
+    for hit in results["results"]:
+        assert 0.0 <= hit["start_s"] < hit["end_s"] <= hit["duration_s"] + 1e-6

@@ -1,0 +1,598 @@
+"""Subsequence search: the stretches of long library clips that move most like a query.
+
+A hit is ``(clip, start, length, score)``: the query compared by banded DTW
+(:func:`indexer.band_dtw.stretch_distances`) with stretches of the clip of a few lengths around
+its own (``scales`` × the query's length), starting every ``hop_s`` seconds. A clip at most
+``whole_ratio`` × the query's length is compared whole, as whole-clip ranking does, and its hit
+spans the clip. The stretches of one clip that overlap are merged into the best of them (its
+start, end and score; ``merged`` counts the others), so that one moment yields one hit.
+
+Large libraries first pick candidate regions: every clip is cut into overlapping windows of a
+few fixed lengths (:class:`Windowing`, recorded beside the bundle in ``subsequence.json`` +
+``subsequence.npz`` by ``mocap index build --subsequence``, or computed from the stored
+sequences when that file is missing or stale), each window gets a fixed-length embedding, and
+only the stretches around the windows nearest the query's embedding are compared by DTW. A
+library of at most ``exact_up_to_frames`` frames is scanned whole.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from indexer.band_dtw import SequenceStore, stretch_distances
+from indexer.errors import BundleError
+from motion import skeleton
+from motion.normalise import NormalisedMotion
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+SIDECAR_JSON = "subsequence.json"
+SIDECAR_ARRAYS = "subsequence.npz"
+SIDECAR_FORMAT = "mocap-subsequence"
+SIDECAR_VERSION = 1
+_GATED = 1e6
+
+
+class ExtendedSteps(Protocol):
+    """A weighted step cost (:mod:`indexer.weighted_steps`): reliability or a body part."""
+
+    @property
+    def basis(self) -> FloatArray: ...
+
+    def extend(self, sequence: NDArray[Any]) -> FloatArray: ...
+
+    def step_weights(self, n_components: int) -> FloatArray: ...
+
+
+@dataclass(frozen=True)
+class SubsequenceParams:
+    """Settings of subsequence search.
+
+    Attributes
+    ----------
+    scales : tuple of float
+        Stretch lengths compared, as multiples of the query's length.
+    hop_s : float
+        Seconds between the starts of consecutive stretches.
+    window_s : float
+        Half-width of the DTW band (seconds) within a stretch.
+    whole_ratio : float
+        Clips at most this many times the query's length are compared whole.
+    exact_up_to_frames : int
+        Libraries of at most this many sequence frames (15 fps: 100,000 ≈ 1.9 h) are scanned
+        whole; larger ones go through the windows' first stage.
+    regions : int
+        Windows of the first stage whose neighbourhoods are compared by DTW.
+    facing_bin_deg : float or None
+        Turn the query about the vertical to the mean facing of each stretch, in bins of this
+        many degrees (None: compare as normalised). A long take's frames keep the facing of
+        its first frame removed, a query its own: the same action inside a take faces where
+        the actor faced then (UTKinect: a segment's first frame and its recording's differ by
+        21° in the median, up to 85°).
+    """
+
+    scales: tuple[float, ...] = (0.7, 0.85, 1.0, 1.2, 1.45)
+    hop_s: float = 0.2
+    window_s: float = 0.4
+    whole_ratio: float = 1.5
+    exact_up_to_frames: int = 100_000
+    regions: int = 200
+    facing_bin_deg: float | None = 15.0
+
+    def validate(self) -> None:
+        if not self.scales or any(not (0.1 <= s <= 10.0) for s in self.scales):
+            raise ValueError(f"scales must be in [0.1, 10], got {self.scales!r}")
+        if not (0.0 < self.hop_s <= 10.0) or not (0.0 <= self.window_s <= 10.0):
+            raise ValueError(f"hop_s in (0, 10] and window_s in [0, 10], got {self}")
+        if not self.whole_ratio >= 1.0 or self.regions < 1 or self.exact_up_to_frames < 0:
+            raise ValueError(f"whole_ratio ≥ 1, regions ≥ 1, exact_up_to_frames ≥ 0: {self}")
+
+
+@dataclass(frozen=True)
+class Windowing:
+    """How long clips are cut into first-stage windows (recorded in ``subsequence.json``).
+
+    Attributes
+    ----------
+    lengths_s : tuple of float
+        Window lengths in seconds (a geometric series: every query length has one within
+        ×1.25 of it).
+    hop_fraction : float
+        Starts every ``hop_fraction`` × the window's length (and one ending at the clip's end).
+    keyframes : int
+        Instants of a window's embedding.
+    fps : float
+        Rate of the sequences (the sequence encoder's ``target_fps``).
+    """
+
+    lengths_s: tuple[float, ...] = (1.0, 1.5, 2.25, 3.4, 5.1, 7.6, 11.4, 17.1)
+    hop_fraction: float = 0.25
+    keyframes: int = 8
+    fps: float = 15.0
+
+    def windows(self, n_frames: int) -> list[tuple[int, int]]:
+        """(start, length) in frames of every window of a clip of ``n_frames``."""
+        out: list[tuple[int, int]] = []
+        for length_s in self.lengths_s:
+            length = max(2, round(length_s * self.fps))
+            if length > n_frames:
+                continue
+            hop = max(1, round(self.hop_fraction * length))
+            starts = list(range(0, n_frames - length + 1, hop))
+            if starts[-1] != n_frames - length:
+                starts.append(n_frames - length)
+            out.extend((s, length) for s in starts)
+        return out
+
+    def as_dict(self) -> dict[str, Any]:
+        return {**asdict(self), "lengths_s": list(self.lengths_s)}
+
+
+def window_embedding(sequence: NDArray[Any], keyframes: int) -> NDArray[np.float32]:
+    """A stretch's first-stage vector: its codes at ``keyframes`` even instants, over √T."""
+    seq = np.asarray(sequence, dtype=np.float64)
+    instants = np.linspace(0.0, seq.shape[0] - 1, keyframes)
+    lo = np.floor(instants).astype(np.int64)
+    hi = np.minimum(lo + 1, seq.shape[0] - 1)
+    w = (instants - lo)[:, None]
+    sampled = seq[lo] * (1.0 - w) + seq[hi] * w
+    out: NDArray[np.float32] = (sampled.ravel() / math.sqrt(keyframes)).astype(np.float32)
+    return out
+
+
+@dataclass
+class WindowIndex:
+    """Every window of a library: its sequence row, start, length (frames) and embedding."""
+
+    windowing: Windowing
+    rows: IntArray
+    starts: IntArray
+    lengths: IntArray
+    embeddings: NDArray[np.float32]
+
+    @classmethod
+    def build(cls, store: SequenceStore, windowing: Windowing) -> WindowIndex:
+        rows, starts, lengths, vectors = [], [], [], []
+        sizes = np.diff(store.offsets) // max(store.dims, 1)
+        for r, m in enumerate(sizes.tolist()):
+            seq = store.flat[store.offsets[r] : store.offsets[r + 1]].reshape(m, store.dims)
+            for s, length in windowing.windows(m):
+                rows.append(r)
+                starts.append(s)
+                lengths.append(length)
+                vectors.append(window_embedding(seq[s : s + length], windowing.keyframes))
+        dim = windowing.keyframes * store.dims
+        return cls(
+            windowing=windowing,
+            rows=np.asarray(rows, dtype=np.int64),
+            starts=np.asarray(starts, dtype=np.int64),
+            lengths=np.asarray(lengths, dtype=np.int64),
+            embeddings=(
+                np.stack(vectors) if vectors else np.zeros((0, dim), dtype=np.float32)
+            ).astype(np.float32),
+        )
+
+    def __len__(self) -> int:
+        return int(self.rows.shape[0])
+
+
+def bundle_identity(manifest: dict[str, Any]) -> dict[str, str]:
+    """What a sidecar was computed from: the checksums of the bundle's ids and sequences."""
+    files = manifest.get("files", {})
+    return {
+        name: str(files.get(name, {}).get("sha256", ""))
+        for name in ("ids.npy", "arrays/sequence.bin")
+    }
+
+
+def write_sidecar(index_dir: Path, windows: WindowIndex, manifest: dict[str, Any]) -> Path:
+    """Record the windowing and the windows beside a committed bundle (atomic replace).
+
+    The file is not part of the bundle's manifest: a rebuild or ``index add`` swaps in a new
+    directory without it, and :func:`read_sidecar` refuses one whose bundle checksums differ.
+    """
+    arrays = index_dir / SIDECAR_ARRAYS
+    tmp = index_dir / (SIDECAR_ARRAYS + ".tmp")
+    with tmp.open("wb") as fh:
+        np.savez(
+            fh,
+            rows=windows.rows,
+            starts=windows.starts,
+            lengths=windows.lengths,
+            embeddings=windows.embeddings,
+        )
+    digest = hashlib.sha256(tmp.read_bytes()).hexdigest()
+    os.replace(tmp, arrays)
+    meta = {
+        "format": SIDECAR_FORMAT,
+        "version": SIDECAR_VERSION,
+        "windowing": windows.windowing.as_dict(),
+        "windows": len(windows),
+        "bundle": bundle_identity(manifest),
+        "arrays": {"file": SIDECAR_ARRAYS, "sha256": digest},
+    }
+    path = index_dir / SIDECAR_JSON
+    tmp_json = index_dir / (SIDECAR_JSON + ".tmp")
+    tmp_json.write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
+    os.replace(tmp_json, path)
+    return path
+
+
+def read_sidecar(index_dir: Path, manifest: dict[str, Any]) -> WindowIndex | None:
+    """The windows recorded beside the bundle, or None when there are none or they are stale.
+
+    Raises :class:`indexer.errors.BundleError` for a sidecar that is unreadable or damaged.
+    """
+    path = index_dir / SIDECAR_JSON
+    if not path.is_file():
+        return None
+    try:
+        meta = json.loads(path.read_text(encoding="utf-8"))
+        if meta.get("format") != SIDECAR_FORMAT or meta.get("version") != SIDECAR_VERSION:
+            raise ValueError(f"not a {SIDECAR_FORMAT} v{SIDECAR_VERSION} file")
+        if meta.get("bundle") != bundle_identity(manifest):
+            return None  # written for another version of the bundle
+        w = meta["windowing"]
+        windowing = Windowing(
+            lengths_s=tuple(float(x) for x in w["lengths_s"]),
+            hop_fraction=float(w["hop_fraction"]),
+            keyframes=int(w["keyframes"]),
+            fps=float(w["fps"]),
+        )
+        raw = (index_dir / SIDECAR_ARRAYS).read_bytes()
+        if hashlib.sha256(raw).hexdigest() != meta["arrays"]["sha256"]:
+            raise ValueError(f"{SIDECAR_ARRAYS} does not match its checksum")
+        with np.load(index_dir / SIDECAR_ARRAYS) as data:
+            windows = WindowIndex(
+                windowing=windowing,
+                rows=np.asarray(data["rows"], dtype=np.int64),
+                starts=np.asarray(data["starts"], dtype=np.int64),
+                lengths=np.asarray(data["lengths"], dtype=np.int64),
+                embeddings=np.asarray(data["embeddings"], dtype=np.float32),
+            )
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise BundleError(f"unreadable subsequence windows: {exc}", path=path) from exc
+    return windows
+
+
+@dataclass(frozen=True)
+class FacingQuery:
+    """A query that can be turned: its mean facing (radians) and its sequence turned by an
+    angle about the vertical (:func:`rotate_motion` then the encoder)."""
+
+    yaw: float
+    encode: Callable[[float], NDArray[Any]]
+
+
+def shoulder_facing(positions: NDArray[Any]) -> FloatArray:
+    """Facing about +Y per frame (radians, 0 facing +Z) from the shoulder line alone.
+
+    Not :func:`motion.normalise.facing_yaw`'s hips and shoulders: the features may centre the
+    legs' stance (``stance_centring``), so decoded hips no longer span the pelvis.
+    """
+    i = skeleton.INDEX
+    across = positions[:, i["ShoulderLeft"], ::2] - positions[:, i["ShoulderRight"], ::2]
+    return np.asarray(np.arctan2(-across[:, 1], across[:, 0]), dtype=np.float64)
+
+
+def mean_facing(motion: NormalisedMotion) -> float:
+    """The circular mean of a motion's facing over its frames (radians, shoulder line)."""
+    return float(np.angle(np.exp(1j * shoulder_facing(motion.positions)).sum()))
+
+
+def rotate_motion(motion: NormalisedMotion, angle: float) -> NormalisedMotion:
+    """The motion turned by ``angle`` radians about +Y (its facing grows by ``angle``)."""
+    c, s = math.cos(angle), math.sin(angle)
+
+    def turn(p: FloatArray) -> FloatArray:
+        out = np.array(p, dtype=np.float64, copy=True)
+        out[..., 0] = c * p[..., 0] + s * p[..., 2]
+        out[..., 2] = -s * p[..., 0] + c * p[..., 2]
+        return out
+
+    return replace(
+        motion, positions=turn(motion.positions), root_trajectory=turn(motion.root_trajectory)
+    )
+
+
+@dataclass(frozen=True)
+class StretchHit:
+    """One stretch of a library sequence: its row, first frame, length (frames) and distance."""
+
+    row: int
+    start: int
+    length: int
+    score: float
+    whole: bool = False
+    merged: int = 0
+
+
+@dataclass
+class StretchSearch:
+    """Subsequence search over the sequences of a :class:`SequenceStore`.
+
+    Parameters
+    ----------
+    store : SequenceStore
+    fps : float
+        Rate of the sequences.
+    params : SubsequenceParams
+    squared : bool
+        Squared step costs (as the whole-clip re-ranking).
+    windows : WindowIndex, optional
+        The first stage's windows (built on first use when needed and not given).
+    windowing : Windowing
+        How to build them.
+    decode : (mean, components), optional
+        The sequence encoder's PCA (features ≈ mean + codes @ components, the first 60 being
+        the joints): the stretches' facing is read from the decoded poses.
+    """
+
+    store: SequenceStore
+    fps: float
+    params: SubsequenceParams = field(default_factory=SubsequenceParams)
+    squared: bool = True
+    windows: WindowIndex | None = None
+    windowing: Windowing | None = None
+    decode: tuple[FloatArray, FloatArray] | None = None
+
+    def __post_init__(self) -> None:
+        self.params.validate()
+        self.sizes = np.diff(self.store.offsets) // max(self.store.dims, 1)
+        self._facing: dict[int, NDArray[np.complex128]] = {}
+
+    def stretch_facing(self, rows: IntArray, starts: IntArray, lengths: IntArray) -> FloatArray:
+        """The mean facing (radians) of every stretch, from the sequences' decoded poses."""
+        out = np.empty(rows.shape[0])
+        for r in np.unique(rows).tolist():
+            csum = self._facing_sums(r)
+            sel = np.flatnonzero(rows == r)
+            s, n = starts[sel], lengths[sel]
+            out[sel] = np.angle(csum[s + n] - csum[s])
+        return out
+
+    def _facing_sums(self, row: int) -> NDArray[np.complex128]:
+        cached = self._facing.get(row)
+        if cached is None:
+            if self.decode is None:
+                raise ValueError("facing needs the sequence encoder's mean and components")
+            mean, components = self.decode
+            m = int(self.sizes[row])
+            codes = np.asarray(
+                self.store.flat[self.store.offsets[row] : self.store.offsets[row + 1]],
+                dtype=np.float64,
+            ).reshape(m, self.store.dims)
+            features = mean[None, :] + codes @ components
+            yaw = shoulder_facing(features[:, :60].reshape(m, 20, 3))
+            cached = np.concatenate([[0j], np.cumsum(np.exp(1j * yaw))])
+            self._facing[row] = cached
+        return cached
+
+    def window_index(self) -> WindowIndex:
+        if self.windows is None:
+            self.windows = WindowIndex.build(self.store, self.windowing or Windowing(fps=self.fps))
+        return self.windows
+
+    def regions(
+        self, query: NDArray[Any], rows: IntArray, root: FloatArray | None = None
+    ) -> dict[int, list[tuple[int, int]]]:
+        """First stage: per row, the (start, end) frame spans of the windows nearest the query.
+
+        Only windows of the length nearest the query's (×1.25 either side) and of ``rows``
+        count. ``root``: a body part's keyframe transform (:func:`indexer.weighted_steps.
+        body_metric`).
+        """
+        win = self.window_index()
+        n = query.shape[0]
+        allowed = np.zeros(len(self.store), dtype=bool)
+        allowed[rows] = True
+        ratio = win.lengths / max(n, 1)
+        near = allowed[win.rows] & (ratio >= 0.8) & (ratio <= 1.25)
+        if not near.any() and allowed[win.rows].any():
+            # no window within ×1.25 (a query beyond the longest window): the nearest length
+            off = np.abs(np.log(ratio))
+            near = allowed[win.rows] & np.isclose(off, off[allowed[win.rows]].min())
+        idx = np.flatnonzero(near)
+        emb = win.embeddings[idx].astype(np.float64)
+        q = window_embedding(query, win.windowing.keyframes).astype(np.float64)
+        if root is not None:
+            k = root.shape[0]
+            emb = (emb.reshape(emb.shape[0], -1, k) @ root).reshape(emb.shape[0], -1)
+            q = (q.reshape(-1, k) @ root).ravel()
+        d = ((emb - q[None, :]) ** 2).sum(axis=1)
+        top = idx[np.argsort(d, kind="stable")[: self.params.regions]]
+        out: dict[int, list[tuple[int, int]]] = {}
+        for i in top.tolist():
+            out.setdefault(int(win.rows[i]), []).append(
+                (int(win.starts[i]), int(win.starts[i] + win.lengths[i]))
+            )
+        return out
+
+    def tasks(
+        self, n: int, rows: IntArray, regions: dict[int, list[tuple[int, int]]] | None
+    ) -> tuple[IntArray, NDArray[np.bool_]]:
+        """The stretch tasks (see :func:`stretch_distances`) and which ones are whole clips."""
+        hop = max(1, round(self.params.hop_s * self.fps))
+        lengths = sorted({max(2, round(s * n)) for s in self.params.scales})
+        out: list[tuple[int, int, int, int, int]] = []
+        whole: list[bool] = []
+        for r in rows.tolist():
+            m = int(self.sizes[r])
+            if m <= self.params.whole_ratio * n:
+                out.append((r, m, 0, 0, 1))
+                whole.append(True)
+                continue
+            spans = [(0, m)] if regions is None else regions.get(r, [])
+            for a, b in _union(spans, margin=max(lengths)):
+                for length in lengths:
+                    first, last = max(0, a), min(b, m) - length
+                    if last < first:
+                        continue
+                    out.append((r, length, first, last, hop))
+                    whole.append(False)
+        return np.asarray(out, dtype=np.int64).reshape(-1, 5), np.asarray(whole, dtype=bool)
+
+    def search(
+        self,
+        query: NDArray[Any],
+        k: int,
+        *,
+        rows: IntArray | None = None,
+        steps: ExtendedSteps | None = None,
+        root: FloatArray | None = None,
+        facing: FacingQuery | None = None,
+        exhaustive: bool = False,
+    ) -> list[StretchHit]:
+        """The ``k`` best stretches (merged per clip) of ``rows`` (all when None), best first.
+
+        ``steps``: a weighted step cost (the query's reliability or a body part); ``root``: the
+        body part's first-stage transform; ``facing``: turn the query to each stretch's facing
+        (:class:`FacingQuery`), in bins of ``facing_bin_deg``; ``exhaustive``: scan every
+        stretch whatever the library's size (no first stage).
+        """
+        q = np.ascontiguousarray(query, dtype=np.float64)
+        n = q.shape[0]
+        if rows is None:
+            rows = np.arange(len(self.store), dtype=np.int64)
+        regions = None
+        if not exhaustive and int(self.sizes[rows].sum()) > self.params.exact_up_to_frames:
+            regions = self.regions(q, rows, root)
+        tasks, whole = self.tasks(n, rows, regions)
+        if tasks.shape[0] == 0:
+            return []
+        counts = (tasks[:, 3] - tasks[:, 2]) // tasks[:, 4] + 1
+        offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        task_of = np.repeat(np.arange(tasks.shape[0]), counts)
+        local = np.arange(int(offsets[-1])) - offsets[task_of]
+        starts = tasks[task_of, 2] + local * tasks[task_of, 4]
+        lengths = tasks[task_of, 1]
+        bins = np.zeros(starts.shape[0], dtype=np.int64)
+        bin_rad = math.radians(self.params.facing_bin_deg or 0.0)
+        if facing is not None and bin_rad > 0:
+            delta = self.stretch_facing(tasks[task_of, 0], starts, lengths) - facing.yaw
+            bins = np.round(np.angle(np.exp(1j * delta)) / bin_rad).astype(np.int64)
+        # runs of consecutive stretches of one task in one facing bin: the kernel's tasks
+        cut = np.flatnonzero((np.diff(task_of) != 0) | (np.diff(bins) != 0)) + 1
+        run_lo = np.concatenate([[0], cut]).astype(np.int64)
+        run_hi = np.concatenate([cut, [starts.shape[0]]]).astype(np.int64)
+        run_tasks = np.stack(
+            [
+                tasks[task_of[run_lo], 0],
+                lengths[run_lo],
+                starts[run_lo],
+                starts[run_hi - 1],
+                tasks[task_of[run_lo], 4],
+            ],
+            axis=1,
+        )
+        window = max(0, round(self.params.window_s * self.fps))
+        dist = np.empty(starts.shape[0])
+        for b in np.unique(bins[run_lo]).tolist():
+            sel = np.flatnonzero(bins[run_lo] == b)
+            qb = q if (facing is None or b == 0) else facing.encode(b * bin_rad)
+            if steps is None:
+                d, _ = stretch_distances(
+                    self.store, qb, run_tasks[sel], window, squared=self.squared
+                )
+            else:
+                d, _ = stretch_distances(
+                    self.store,
+                    steps.extend(qb),
+                    run_tasks[sel],
+                    window,
+                    squared=self.squared,
+                    weights=steps.step_weights(self.store.dims),
+                    basis=steps.basis,
+                )
+            at = np.concatenate([np.arange(run_lo[i], run_hi[i]) for i in sel.tolist()])
+            dist[at] = d
+        # the duration gate of whole-clip ranking: clips over 3× shorter rank after all others
+        gated = whole[task_of] & (lengths * 3 < n)
+        scores = dist + np.where(gated, _GATED, 0.0)
+        return merge_hits(tasks[task_of, 0], starts, lengths, scores, whole[task_of], k)
+
+
+def _union(spans: Sequence[tuple[int, int]], margin: int) -> list[tuple[int, int]]:
+    """Spans widened by ``margin`` on each side, overlapping ones joined, sorted."""
+    out: list[tuple[int, int]] = []
+    for a, b in sorted((a - margin, b + margin) for a, b in spans):
+        if out and a <= out[-1][1]:
+            out[-1] = (out[-1][0], max(out[-1][1], b))
+        else:
+            out.append((a, b))
+    return out
+
+
+def merge_hits(
+    rows: IntArray,
+    starts: IntArray,
+    lengths: IntArray,
+    scores: FloatArray,
+    whole: NDArray[np.bool_],
+    k: int,
+) -> list[StretchHit]:
+    """The ``k`` best stretches, best first; a stretch overlapping a better one of the same
+    sequence is merged into it, so every hit is a separate moment.
+
+    A hit's ``merged`` counts the stretches merged into it that score better than the next
+    separate moment (the scan stops there).
+    """
+    order = np.argsort(scores, kind="stable")
+    kept: list[StretchHit] = []
+    merged: list[int] = []
+    spans: dict[int, list[tuple[int, int, int]]] = {}
+    for i in order.tolist():
+        r, s, length = int(rows[i]), int(starts[i]), int(lengths[i])
+        taken = spans.setdefault(r, [])
+        hit_at = next((j for a, b, j in taken if s < b and a < s + length), None)
+        if hit_at is not None:
+            merged[hit_at] += 1
+            continue
+        if len(kept) == k:
+            # further stretches only add to the kept hits' merge counts; stop at the first
+            # that could open a new hit
+            break
+        taken.append((s, s + length, len(kept)))
+        kept.append(StretchHit(r, s, length, float(scores[i]), bool(whole[i])))
+        merged.append(0)
+    return [
+        StretchHit(h.row, h.start, h.length, h.score, h.whole, m)
+        for h, m in zip(kept, merged, strict=True)
+    ]
+
+
+def open_end_hits(
+    query: NDArray[Any], sequences: Sequence[NDArray[Any]], k: int
+) -> list[StretchHit]:
+    """The baseline: plain subsequence DTW (:func:`indexer.band_dtw.open_end_dtw`) of ``query``
+    inside each sequence, every end frame a candidate stretch, merged as :func:`merge_hits`."""
+    from indexer.band_dtw import open_end_dtw
+
+    rows, starts, lengths, scores = [], [], [], []
+    for r, seq in enumerate(sequences):
+        cost, start = open_end_dtw(query, seq)
+        ends = np.flatnonzero(np.isfinite(cost))
+        rows.append(np.full(ends.size, r, dtype=np.int64))
+        starts.append(start[ends])
+        lengths.append(ends - start[ends] + 1)
+        scores.append(cost[ends])
+    if not rows:
+        return []
+    return merge_hits(
+        np.concatenate(rows),
+        np.concatenate(starts),
+        np.concatenate(lengths),
+        np.concatenate(scores),
+        np.zeros(sum(r.size for r in rows), dtype=bool),
+        k,
+    )

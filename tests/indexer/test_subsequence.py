@@ -1,0 +1,206 @@
+"""Subsequence search (issue 19): stretches of long generated takes, merging, the sidecar."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from indexer.band_dtw import SequenceStore, band_dtw, open_end_dtw, stretch_distances
+from indexer.errors import BundleError
+from indexer.library_index import LibraryIndex, add_to_index, load_clip
+from indexer.sequences import SequenceEncoder
+from indexer.subsequence import (
+    SIDECAR_JSON,
+    StretchSearch,
+    SubsequenceParams,
+    merge_hits,
+    read_sidecar,
+    rotate_motion,
+)
+from indexer.subsequence_eval import iou
+from indexer.subsequence_search import SubsequenceMethodError, query_stretches, record_windows
+from motion.formats.bvh import write_bvh
+from motion.normalise import NormalisedMotion
+from motion.sample_data import generate_clip
+
+
+def _motion(folder: Path, label: str, seed: int) -> NormalisedMotion:
+    path = write_bvh(generate_clip(label, np.random.default_rng(seed)), folder / f"{label}.bvh")
+    return load_clip(path).motion
+
+
+def _concat(motions: list[NormalisedMotion]) -> NormalisedMotion:
+    """One long take: the clips one after the other, each path continuing the previous."""
+    roots, last = [], np.zeros(3)
+    for m in motions:
+        r = m.root_trajectory - m.root_trajectory[0] + last
+        roots.append(r)
+        last = r[-1]
+    return dataclasses.replace(
+        motions[0],
+        positions=np.concatenate([m.positions for m in motions]),
+        root_trajectory=np.concatenate(roots),
+        tracking=np.concatenate([m.tracking for m in motions]),
+        filled=np.concatenate([m.filled for m in motions]),
+        valid=np.concatenate([m.valid for m in motions]),
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class Take:
+    encoder: SequenceEncoder
+    store: SequenceStore
+    frames: int
+    duration: float
+    wave: tuple[float, float]
+    inserted: NormalisedMotion
+    other_wave: NormalisedMotion
+
+
+@pytest.fixture(scope="module")
+def take(tmp_path_factory: pytest.TempPathFactory) -> Take:
+    folder = Path(tmp_path_factory.mktemp("take"))
+    parts = [_motion(folder, lab, seed) for lab, seed in (("walk", 1), ("jump", 2), ("wave", 3))]
+    parts += [_motion(folder, lab, seed) for lab, seed in (("squat", 4), ("kick", 5))]
+    long = _concat(parts)
+    encoder = SequenceEncoder().fit(parts)
+    sequence = encoder.sequence(long)
+    fps = parts[0].fps
+    start = sum(p.n_frames for p in parts[:2]) / fps
+    return Take(
+        encoder=encoder,
+        store=SequenceStore([sequence]),
+        frames=int(sequence.shape[0]),
+        duration=(long.n_frames - 1) / fps,
+        wave=(start, start + (parts[2].n_frames - 1) / fps),
+        inserted=parts[2],
+        other_wave=_motion(folder, "wave", 11),
+    )
+
+
+def _seconds(take: Take, start: int, length: int) -> tuple[float, float]:
+    step = take.duration / (take.frames - 1)
+    return start * step, (start + length - 1) * step
+
+
+def _searcher(take: Take, params: SubsequenceParams | None = None) -> StretchSearch:
+    encoder = take.encoder
+    return StretchSearch(
+        take.store,
+        encoder.target_fps,
+        params or SubsequenceParams(),
+        decode=(encoder.mean_, encoder.components_),
+    )
+
+
+@pytest.mark.parametrize("which", ["inserted", "other_wave"])
+def test_a_wave_inside_a_long_take_is_found_where_it_was_put(take: Take, which: str) -> None:
+    query = take.inserted if which == "inserted" else take.other_wave
+    hits = query_stretches(_searcher(take), take.encoder, query, 3)
+    assert len(hits) == 3
+    best = hits[0]
+    found = _seconds(take, best.start, best.length)
+    assert iou(found, take.wave) >= 0.6, (found, take.wave)
+    assert not best.whole
+    # the next hits are other moments of the take, worse and apart from the first
+    assert best.score < 0.5 * hits[1].score
+    for h in hits[1:]:
+        assert h.start + h.length <= best.start or h.start >= best.start + best.length
+
+
+def test_a_turned_query_is_found_by_turning_it_back(take: Take) -> None:
+    """The same wave facing 60° away: found, and the facing alignment is what finds it well."""
+    query = rotate_motion(take.other_wave, float(np.radians(60.0)))
+    aligned = query_stretches(_searcher(take), take.encoder, query, 1)[0]
+    unturned = SubsequenceParams(facing_bin_deg=None)
+    plain = query_stretches(_searcher(take, unturned), take.encoder, query, 1)[0]
+    assert iou(_seconds(take, aligned.start, aligned.length), take.wave) >= 0.5
+    assert aligned.score < 0.7 * plain.score
+
+
+def test_a_clip_not_much_longer_than_the_query_is_matched_whole(take: Take) -> None:
+    encoder = take.encoder
+    seq = encoder.sequence(take.inserted)
+    searcher = StretchSearch(SequenceStore([seq]), encoder.target_fps)
+    (hit,) = searcher.search(seq, 5)
+    assert hit.whole and hit.start == 0 and hit.length == seq.shape[0]
+    assert hit.score == pytest.approx(0.0, abs=1e-6)
+
+
+def test_stretch_distances_are_banded_dtw_of_the_slices() -> None:
+    rng = np.random.default_rng(0)
+    seqs = [rng.normal(size=(40, 3)), rng.normal(size=(25, 3))]
+    store = SequenceStore(seqs)
+    query = rng.normal(size=(10, 3))
+    tasks = np.array([[0, 12, 0, 28, 4], [1, 9, 3, 16, 1]])
+    dist, offsets = stretch_distances(store, query, tasks, 2, squared=True)
+    expected = [
+        band_dtw(query, seqs[r][s : s + length], 2, squared=True)
+        for r, length, first, last, hop in tasks.tolist()
+        for s in range(first, last + 1, hop)
+    ]
+    assert offsets.tolist() == [0, 8, 22]
+    np.testing.assert_allclose(dist, expected, rtol=1e-9)
+    with pytest.raises(ValueError, match="outside"):
+        stretch_distances(store, query, np.array([[1, 9, 0, 17, 1]]), 2)
+
+
+def test_open_end_dtw_finds_an_exact_copy() -> None:
+    rng = np.random.default_rng(1)
+    long = rng.normal(size=(80, 4))
+    query = long[30:45].copy()
+    cost, start = open_end_dtw(query, long)
+    end = int(np.argmin(cost))
+    assert (int(start[end]), end) == (30, 44)
+    assert cost[end] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_overlapping_stretches_merge_into_the_best() -> None:
+    rows = np.array([0, 0, 0, 1, 0])
+    starts = np.array([10, 14, 40, 12, 30])
+    lengths = np.array([10, 10, 10, 10, 10])
+    scores = np.array([1.0, 0.5, 2.0, 0.7, 3.0])
+    hits = merge_hits(rows, starts, lengths, scores, np.zeros(5, dtype=bool), 3)
+    assert [(h.row, h.start, h.score) for h in hits] == [(0, 14, 0.5), (1, 12, 0.7), (0, 40, 2.0)]
+    assert hits[0].merged == 1  # the stretch at 10 overlaps the one at 14
+    # 30–40 touches nothing kept before it but is beyond k
+    assert len(merge_hits(rows, starts, lengths, scores, np.zeros(5, dtype=bool), 10)) == 4
+
+
+def test_library_search_inside_clips(built: tuple[Path, Path], tmp_path: Path) -> None:
+    """Short clips keep whole-clip matching (start 0, end = duration); the sidecar records
+    the windows, is refused when damaged and ignored once the bundle changes."""
+    lib, index = built
+    query = load_clip(sorted(lib.glob("wave_*.bvh"))[0]).motion
+    with LibraryIndex(index) as library:
+        whole, _ = library.search(query, k=3)
+        hits, timings = library.search(query, k=3, subsequence=True)
+        with pytest.raises(SubsequenceMethodError):
+            library.search(query, k=3, subsequence=True, method="stpm")
+    assert "start_s" not in whole[0].as_dict()
+    assert hits[0].id == whole[0].id and hits[0].score == pytest.approx(0.0, abs=1e-6)
+    for h in hits:
+        d = h.as_dict()
+        assert d["start_s"] == 0.0 and d["end_s"] == pytest.approx(h.duration_s, abs=0.01)
+    assert timings["total_ms"] > 0
+    report = record_windows(index)
+    meta = json.loads((index / SIDECAR_JSON).read_text())
+    assert meta["windows"] == report["windows"] > 0
+    assert meta["windowing"]["lengths_s"][0] == 1.0
+    with LibraryIndex(index) as library:
+        windows = read_sidecar(index, library.bundle.manifest)
+        assert windows is not None and len(windows) == meta["windows"]
+        (index / "subsequence.npz").write_bytes(b"damaged")
+        with pytest.raises(BundleError, match="subsequence"):
+            read_sidecar(index, library.bundle.manifest)
+    record_windows(index)
+    extra = write_bvh(generate_clip("walk", np.random.default_rng(99)), tmp_path / "w.bvh")
+    add_to_index([extra], index, progress=False)
+    with LibraryIndex(index) as library:
+        assert not (index / SIDECAR_JSON).exists() or (
+            read_sidecar(index, library.bundle.manifest) is None
+        )
