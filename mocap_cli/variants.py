@@ -18,6 +18,7 @@ import typer
 from rich.table import Table
 
 from mocap_cli.common import IndexOption, JsonOnlyOption, SkeletonOption, console, err_console
+from mocap_cli.index import BodyOption
 
 
 def variants_command(
@@ -47,13 +48,17 @@ def variants_command(
     seconds: Annotated[float, typer.Option(min=0.01, max=120.0, help="Length of each")] = 5.0,
     seed: Annotated[int, typer.Option(min=0, max=2**32 - 1)] = 0,
     loop: Annotated[bool, typer.Option(help="Each variant's end joins its start")] = False,
+    body: BodyOption = "whole",
     plan_only: Annotated[
         bool, typer.Option("--plan-only", help="Only choose the examples; train nothing")
     ] = False,
     skeleton: SkeletonOption = None,
     as_json: JsonOnlyOption = False,
 ) -> None:
-    """More like this: variants trained on QUERY's closest library clips of one skeleton."""
+    """More like this: variants trained on QUERY's closest library clips of one skeleton.
+
+    With --body, the clips closest on that part of the body (the variants are whole-body).
+    """
     from indexer.catalog import ClipFilter
     from indexer.library_index import LibraryIndex, load_clip
     from service import search_variants as mlt
@@ -74,9 +79,11 @@ def variants_command(
             "seconds": float(seconds),
             "seed": seed,
             "loop": loop,
+            "body": body,
         },
         strict=False,
     )
+    options.check()  # a bad --body exits 2 before the index is opened
     filters = ClipFilter(label=label, tags=tuple(tag) if tag else None) if label or tag else None
     with LibraryIndex(index) as library:
         if clip is not None:
@@ -145,7 +152,9 @@ def _progress() -> Iterator[Callable[[str, float], None]]:
 
 def _print_plan(report: dict[str, Any]) -> None:
     name = report["query"].get("name", report["query"].get("id"))
-    table = Table("rank", "id", "label", "score", "source", title=f"more like {name}")
+    part = report["query"].get("body")
+    title = f"more like {name}" + (f" ({part['name']} only)" if part else "")
+    table = Table("rank", "id", "label", "score", "source", title=title)
     for e in report["examples"]:
         table.add_row(
             str(e["rank"]), str(e["id"]), e["label"] or "", f"{e['score']:.3f}", e["source_path"]

@@ -155,6 +155,14 @@ class ClipFilterIn(BaseModel):
     max_duration: Annotated[float | None, Field(ge=0, le=1e6)] = None
 
 
+BodyIn = (
+    Annotated[str, Field(max_length=1000)]
+    | Annotated[dict[Annotated[str, Field(max_length=64)], float], Field(max_length=32)]
+)
+"""A ``body`` field of a JSON request body (``POST /v1/search/variants``): a part's name,
+``Joint=weight`` pairs, or an object of joint weights (:func:`indexer.body.parse_body`)."""
+
+
 class FramesSearchRequest(BaseModel):
     """A search by a Kinect recording sent as JSON (the ``schemas/`` frame format)."""
 

@@ -92,6 +92,18 @@ class TooFewExamplesError(ServiceError):
     status = 422
 
 
+class SubsequenceVariantsError(ServiceError):
+    """``subsequence`` on a “more like this” request (HTTP 422).
+
+    The ``synthesis`` job trains on whole library clips (``clip_ids``), and a subsequence hit
+    is a stretch of one (several hits may share a clip): training on the clips would learn
+    from everything around the stretches, so the request is refused rather than answered with
+    whole-clip examples.
+    """
+
+    status = 422
+
+
 class RateLimitedError(ServiceError):
     status = 429
 

@@ -4,8 +4,10 @@ Shared by ``POST /v1/search/variants`` (:mod:`service.routers.search_variants`),
 variants`` (which trains and samples in-process instead of submitting a job) and the tests.
 
 1. The query (an upload, Kinect frames or a library clip) is searched for ``candidates``
-   results (default ``4 k``, at most :data:`MAX_CANDIDATES`). A library clip is its own best
-   result (distance 0), so it is trained on too.
+   results (default ``4 k``, at most :data:`MAX_CANDIDATES`), on the part of the body that
+   ``body`` names (the whole body by default). A library clip is its own best result (distance
+   0), so it is trained on too. Subsequence search is refused
+   (:class:`SubsequenceVariantsError`): the job trains on whole clips.
 2. The results are read, best first, and grouped by skeleton with the synthesis's own test
    (:func:`worker.synthesis.representation.check_training_clips`, pairwise against each group's
    first, best-ranked clip: same joints, hierarchy, channels and frame time, bones within 5 %).
@@ -30,6 +32,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from pydantic.json_schema import SkipJsonSchema
 from sqlalchemy.engine import Engine
 
+from indexer.body import Body, parse_body
 from indexer.catalog import ClipFilter
 from indexer.errors import ClipNotFoundError
 from indexer.library_index import Hit, LibraryIndex
@@ -39,10 +42,14 @@ from motion.errors import MotionError
 from motion.formats.bvh import read_bvh
 from motion.limits import MAX_FPS, MIN_FPS
 from motion.normalise import NormalisedMotion
-from schemas.api import ClipFilterIn
+from schemas.api import BodyIn, ClipFilterIn
 from schemas.kinect import KinectFrame
 from service import search as search_service
-from service.errors import InvalidRequestError, TooFewExamplesError
+from service.errors import (
+    InvalidRequestError,
+    SubsequenceVariantsError,
+    TooFewExamplesError,
+)
 from service.paths import public_path
 from worker.jobs import JobInfo, submit_job
 from worker.jobs.enqueue import Enqueuer
@@ -60,6 +67,14 @@ MIN_EXAMPLES = 2
 
 SkeletonGroup = Literal["largest", "best"]
 """Which skeleton's clips are trained on."""
+
+
+SUBSEQUENCE_REFUSED = (
+    "more like this trains a synthesis job on whole library clips, and a subsequence hit is a "
+    "stretch of one: subsequence search is not taken here. Search with POST "
+    "/v1/search?subsequence=true, cut the stretches you want into BVH files and submit them to "
+    "POST /v1/jobs/synthesis as uploads"
+)
 
 
 class VariantsOptions(BaseModel):
@@ -90,6 +105,42 @@ class VariantsOptions(BaseModel):
     seconds: Annotated[float, Field(gt=0.0, le=120.0, description="Length of each variant")] = 5.0
     seed: Annotated[int, Field(ge=0, le=2**32 - 1)] = 0
     loop: bool = Field(False, description="Each variant's end joins its start (cyclic motions)")
+    body: BodyIn | None = Field(
+        None,
+        description=(
+            "Search on this part of the body only (docs/retrieval.md, partial-body search): a "
+            "part's name (whole, upper, lower, arms, legs, left-arm, right-arm, left-leg, "
+            "right-leg), `Joint=weight` pairs such as `HandRight=1,ElbowRight=0.5`, or an "
+            "object of joint weights in [0, 1]. It chooses the examples; the job trains on "
+            "their whole bodies. A bad value is a 422 (`UnknownBodyPart`, `UnknownJoint`, "
+            "`BodyWeight`, `EmptyBody`, `BodyMethod`)."
+        ),
+        examples=["right-arm", {"HandRight": 1.0, "ElbowRight": 0.5}],
+    )
+    subsequence: bool = Field(
+        False,
+        description=(
+            "Not taken here: `true` is a 422 `SubsequenceVariants` (the job trains on whole "
+            "clips, a subsequence hit is a stretch of one)"
+        ),
+    )
+
+    def check(self) -> Body:
+        """Refuse what cannot be done before any query is read; the body part to search on.
+
+        Raises
+        ------
+        InvalidRequestError
+            ``candidates`` below ``k``.
+        SubsequenceVariantsError
+            ``subsequence`` asked for.
+        BodyError
+            A ``body`` that names no part (:func:`indexer.body.parse_body`).
+        """
+        self.pool()
+        if self.subsequence:
+            raise SubsequenceVariantsError(SUBSEQUENCE_REFUSED)
+        return parse_body(self.body)
 
     def pool(self) -> int:
         """The number of search results to group (``candidates``, default ``4 k``)."""
@@ -371,16 +422,21 @@ def plan_variants(
     roots: Sequence[Path] = (),
     read: Reader = read_bvh,
 ) -> Plan:
-    """Search for ``options.pool()`` results and choose the examples among them."""
+    """Search for ``options.pool()`` results (on ``options.body``'s part) and choose the
+    examples among them."""
+    part = options.check()
     method = search_service.check_method(options.method)
     pool = options.pool()
-    hits, timings = index.search(motion, k=pool, method=method, filters=filters)
+    hits, timings = index.search(motion, k=pool, method=method, filters=filters, body=part)
     start = time.perf_counter()
     selection = select_examples(hits=hits, k=options.k, group=options.group, read=read, roots=roots)
     group_ms = (time.perf_counter() - start) * 1e3
+    shown = {**query, "frames": motion.n_frames, "fps": motion.fps}
+    if not part.is_whole:  # as POST /v1/search echoes a part
+        shown["body"] = part.as_dict()
     return Plan(
         selection=selection,
-        query={**query, "frames": motion.n_frames, "fps": motion.fps},
+        query=shown,
         method=method,
         k=options.k,
         candidates=pool,

@@ -19,7 +19,7 @@ from service.deps import IndexDep, SearchJobsKey, SettingsDep, StateDep
 from service.errors import InvalidRequestError, UnsupportedMediaTypeError
 from service.json_body import BoundedJSONRoute
 from service.paths import path_roots
-from service.routers.common import errors, filter_params
+from service.routers.common import BodyQueryParam, errors, filter_params
 from service.routers.search import _upload, _validation_detail
 
 router = APIRouter(prefix="/v1", tags=["search"], route_class=BoundedJSONRoute)
@@ -88,6 +88,14 @@ def options_params(
     ] = 5.0,
     seed: Annotated[int, Query(ge=0, le=2**32 - 1)] = 0,
     loop: Annotated[bool, Query(description="Each variant's end joins its start")] = False,
+    body_part: BodyQueryParam = None,
+    subsequence: Annotated[
+        bool,
+        Query(
+            description="Not taken here: `true` is a 422 `SubsequenceVariants` (the job trains "
+            "on whole clips; a subsequence hit is a stretch of one)"
+        ),
+    ] = False,
 ) -> variants.VariantsOptions:
     return variants.VariantsOptions(
         k=k,
@@ -98,6 +106,8 @@ def options_params(
         seconds=seconds,
         seed=seed,
         loop=loop,
+        body=body_part,
+        subsequence=subsequence,
     )
 
 
@@ -121,8 +131,10 @@ def options_params(
         "job trained on the best `k` clips of one skeleton (`group`). 202 with the job (poll "
         "`status_url`, fetch `result_url`), the chosen clips with their scores and the "
         "candidates passed over with the reason. Fewer than two clips of one skeleton: 422 "
-        "`TooFewExamples`. Query parameters apply to both forms; a JSON body's own fields "
-        "take precedence. Needs the `search` and `jobs` scopes."
+        "`TooFewExamples`. `body` searches on a part of the body (`right-arm`, …; the job "
+        "trains on the chosen clips' whole bodies); `subsequence=true` is a 422 "
+        "`SubsequenceVariants` (the job trains on whole clips). Query parameters apply to both "
+        "forms; a JSON body's own fields take precedence. Needs the `search` and `jobs` scopes."
     ),
 )
 async def search_variants(
@@ -140,7 +152,7 @@ async def search_variants(
     content_type = request.headers.get("content-type", "").split(";")[0].strip().lower()
     plan: variants.Plan
     if content_type == "multipart/form-data":
-        options.pool()  # a bad candidates/k pair is refused before the upload is read
+        options.check()  # a bad candidates/k pair or body is refused before the upload is read
         data, filename, skeleton = await _upload(request, settings.max_upload_bytes)
         state.metrics.queries.labels("upload").inc()
         plan = await run_in_threadpool(
@@ -161,8 +173,10 @@ async def search_variants(
         except ValidationError as exc:
             raise InvalidRequestError(_validation_detail(exc)) from exc
         chosen = body.model_fields_set & set(variants.VariantsOptions.model_fields)
+        if body.body is None:  # a null body leaves the query parameter's, as on /v1/search
+            chosen.discard("body")
         options = options.model_copy(update={name: getattr(body, name) for name in chosen})
-        options.pool()
+        options.check()
         chosen_filters = search_service.clip_filter(
             body.filters if body.filters is not None else filters
         )

@@ -54,6 +54,7 @@ EXPECTED_STATUS = {
     "RateLimited": 429,
     "Service": 400,
     "TooFewExamples": 422,
+    "SubsequenceVariants": 422,  # POST /v1/search/variants trains on whole clips
     "Unauthorised": 401,
     "UnsupportedMediaType": 415,
     "CorrectionModel": 422,

@@ -16,6 +16,8 @@ from playwright.sync_api import Browser, Page
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
+from motion.clip import BvhClip
+from motion.formats.bvh import read_bvh, write_bvh
 from tests.support.servers import LiveServer
 from tests.viewer.browser import browser, ink, open_viewer, screenshot
 from tests.viewer.shared import training_clips
@@ -127,6 +129,108 @@ def test_upload_query_results_drawn_played_and_next_query(
     )
     page.wait_for_selector(".card.result")
     assert min(ink(page, SKELETON)) > 200
+
+
+def _cut(source: Path, out: Path, start_s: float, seconds: float) -> Path:
+    """``seconds`` of the BVH ``source`` from ``start_s`` on, written to ``out``."""
+    clip = read_bvh(source)
+    first = round(start_s / clip.frame_time)
+    frames = clip.values[first : first + round(seconds / clip.frame_time)]
+    return write_bvh(BvhClip(joints=clip.joints, values=frames, frame_time=clip.frame_time), out)
+
+
+def _frame(page: Page, card: int) -> int:
+    """The frame the skeleton of result ``card`` (0: the first) shows."""
+    selector = f"#search-results > .card:nth-child({card + 2}) canvas.skeleton"  # query: 1st
+    return int(page.get_attribute(selector, "data-frame") or -1)
+
+
+def _seek(page: Page, seconds: float) -> None:
+    """Pause the shared clock at ``seconds`` (the time slider, in hundredths of a second)."""
+    # then two animation frames, so that every view has been drawn at that time since
+    page.eval_on_selector(
+        "#search-time",
+        "(s, v) => { s.value = String(v); s.dispatchEvent(new Event('input'));"
+        " return new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r))); }",
+        round(seconds * 100),
+    )
+
+
+@pytest.mark.page_hash("#search")
+def test_search_inside_long_takes_shows_and_plays_each_hits_stretch(
+    page: Page, viewer_server: LiveServer, tmp_path: Path
+) -> None:
+    """The checkbox sends subsequence=true (uploads and clip queries); each result shows its
+    interval, and its skeleton plays that stretch: from its start at time 0, looping at its end."""
+    query = _cut(viewer_server.library / "wave_01.bvh", tmp_path / "wave_part.bvh", 1.0, 1.0)
+    sent: list[str] = []
+    page.on("request", lambda r: sent.append(r.url) if "/v1/" in r.url else None)
+    page.check("#search-subsequence")
+    page.set_input_files("#query-file", str(query))
+    page.wait_for_function(
+        "document.querySelector('#search-summary').textContent"
+        ".startsWith('5 stretches of clips most like wave_part.bvh')"
+    )
+    [search] = [u for u in sent if "/v1/search?" in u]
+    assert "subsequence=true" in search and "body=" not in search, search
+    with viewer_server.client("search") as client, query.open("rb") as fh:
+        expected = client.post(
+            "/v1/search", params={"k": 5, "subsequence": "true"}, files={"file": fh}
+        ).json()["results"]
+        # a hit that starts inside its clip (the query is a second from inside a wave)
+        n, hit = next((n, r) for n, r in enumerate(expected) if r["start_s"] >= 0.2)
+        motion = client.get(f"/v1/clips/{hit['id']}/motion", params={"stride": 2}).json()
+    shown = [
+        [float(x) for x in text.removesuffix(" s").split("–")]
+        for text in page.locator(".card.result .interval").all_inner_texts()
+    ]
+    assert len(shown) == len(expected) == 5
+    for (start, end), result in zip(shown, expected, strict=True):
+        assert start == pytest.approx(result["start_s"], abs=0.051)
+        assert end == pytest.approx(result["end_s"], abs=0.051)
+    top = expected[0]
+    assert "wave" in top["label"] and top["end_s"] - top["start_s"] < top["duration_s"]
+    assert min(ink(page, SKELETON)) > 200
+    # Paused at 0, the hit shows its stretch's first frame; later, a frame inside the stretch,
+    # from its start again once past its end.
+    fps = motion["fps"]
+    first = round(hit["start_s"] * fps)
+    end = min(len(motion["frames"]), round(hit["end_s"] * fps) + 1)
+    assert 0 < first < end - 1
+    _seek(page, 0.0)
+    assert _frame(page, n) == first
+    length = (end - first) / fps
+    for t in (round(30 * length) / 100, round(100 * length + 10) / 100):  # as the slider has it
+        _seek(page, t)
+        assert _frame(page, n) == first + int(t * fps) % (end - first), t
+    screenshot(page, "viewer-search-subsequence.png")
+    # Made the query, a hit is searched inside the takes too.
+    page.locator(".card.result .as-query").first.click()
+    page.wait_for_function(
+        f"document.querySelector('.card.query h3').textContent.endsWith('clip {top['id']}')"
+    )
+    page.wait_for_selector(".card.result .interval")
+    assert any(f"/v1/clips/{top['id']}/similar?" in u and "subsequence=true" in u for u in sent)
+
+
+@pytest.mark.page_hash("#search")
+def test_the_body_select_sends_the_part_and_a_change_searches_again(
+    page: Page, viewer_server: LiveServer
+) -> None:
+    sent: list[str] = []
+    page.on("request", lambda r: sent.append(r.url) if "/v1/search?" in r.url else None)
+    page.select_option("#search-body", "arms")
+    page.set_input_files("#query-file", str(viewer_server.library / "wave_00.bvh"))
+    page.wait_for_function(
+        "document.querySelector('#search-summary').textContent.includes('arms only')"
+    )
+    assert len(sent) == 1 and "body=arms" in sent[0] and "subsequence" not in sent[0], sent
+    assert page.locator(".card.result").count() == 5 and not page.locator(".interval").count()
+    page.select_option("#search-body", "right-arm")  # the same query again, with the new part
+    page.wait_for_function(
+        "document.querySelector('#search-summary').textContent.includes('right-arm only')"
+    )
+    assert len(sent) == 2 and "body=right-arm" in sent[1], sent
 
 
 @pytest.mark.page_hash("#synthesis")

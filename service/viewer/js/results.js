@@ -20,19 +20,35 @@ function card({ title, meta, motion, colour, actions, query }) {
   return { node, box, motion, colour };
 }
 
-// query: {title, motion, meta}; body: a search response; onQuery(id) makes a result the query.
-export async function showResults(container, query, body, onQuery) {
+// A subsequence hit's stretch of its clip ([start_s, end_s]), or null for a whole-clip result.
+function stretch(result) {
+  return result.start_s != null && result.end_s != null ? [result.start_s, result.end_s] : null;
+}
+
+function duration(result) {
+  const range = stretch(result);
+  if (!range) return ` · ${result.duration_s.toFixed(1)} s`;
+  return [" · ", el("span", { class: "interval" }, `${range[0].toFixed(1)}–${range[1].toFixed(1)} s`),
+    ` of ${result.duration_s.toFixed(1)} s`];
+}
+
+// query: {title, motion, meta}; body: a search response; onQuery(id) makes a result the query;
+// current() is false when a newer search has started (then nothing is drawn).
+export async function showResults(container, query, body, onQuery, current = () => true) {
+  const motions = await Promise.all(body.results.map((r) => clipMotion(r.id)));
+  if (!current()) return;
   clearCards();
   const cards = [card({
     title: `query: ${query.title}`, meta: query.meta || [], motion: query.motion,
     colour: COLOURS[0], actions: query.actions || [], query: true,
   })];
-  const motions = await Promise.all(body.results.map((r) => clipMotion(r.id)));
   body.results.forEach((result, i) => {
+    // A stretch plays from its start to its end, and again: the rest of the clip is not drawn.
+    const range = stretch(result);
     cards.push(card({
       title: `#${i + 1} ${result.label ?? "(no label)"} — clip ${result.id}`,
-      meta: [el("span", { class: "score" }, `score ${result.score.toFixed(3)}`), ` · ${result.duration_s.toFixed(1)} s · ${result.source_path}`],
-      motion: motions[i],
+      meta: [el("span", { class: "score" }, `score ${result.score.toFixed(3)}`), duration(result), ` · ${result.source_path}`].flat(),
+      motion: range ? { ...motions[i], range } : motions[i],
       colour: COLOURS[(i + 1) % COLOURS.length],
       actions: [
         el("button", { type: "button", class: "as-query", onclick: () => onQuery(result.id) }, "Use as query"),

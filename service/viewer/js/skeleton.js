@@ -58,8 +58,20 @@ function pose(fig, joints, scale, offset) {
   fig.points.geometry.computeBoundingSphere();
 }
 
+// The frames [first, end) a motion plays: all of them, or those of its range [start_s, end_s]
+// (a subsequence hit's stretch: frame i is at i / fps from the clip's first frame).
+export function playedFrames(motion) {
+  const n = motion.frames.length;
+  if (!motion.range) return [0, n];
+  const first = Math.max(0, Math.min(n - 1, Math.round(motion.range[0] * motion.fps)));
+  const end = Math.max(first + 1, Math.min(n, Math.round(motion.range[1] * motion.fps) + 1));
+  return [first, end];
+}
+
 // A canvas showing one or more motions overlaid at the clock's time.
-// motion: {frames: [[[x,y,z]×20]…], fps, bones}; positions in centimetres, Y up.
+// motion: {frames: [[[x,y,z]×20]…], fps, bones, range?: [start_s, end_s]}; positions in
+// centimetres, Y up. A motion with a range plays that stretch only, from its start at time 0,
+// and loops at its end. The canvas's data-frame is the frame its first motion shows (for tests).
 export class SkeletonView {
   constructor(container) {
     this.container = container;
@@ -108,7 +120,8 @@ export class SkeletonView {
       this.scene.add(fig.lines, fig.points);
       this.figures.push(fig);
       this.motions.push(motion);
-      for (const f of motion.frames) for (const p of f) box.expandByPoint(new THREE.Vector3(...p));
+      const [first, end] = playedFrames(motion);
+      for (const f of motion.frames.slice(first, end)) for (const p of f) box.expandByPoint(new THREE.Vector3(...p));
     });
     if (!box.isEmpty()) {
       const c = box.getCenter(new THREE.Vector3());
@@ -145,10 +158,11 @@ export class SkeletonView {
 
   draw(time) {
     this.motions.forEach((motion, i) => {
-      const n = motion.frames.length;
-      if (!n) return;
-      const index = Math.floor(time * motion.fps) % n;
+      if (!motion.frames.length) return;
+      const [first, end] = playedFrames(motion);
+      const index = first + (Math.floor(time * motion.fps) % (end - first));
       pose(this.figures[i], motion.frames[index], 1, [0, 0, 0]);
+      if (i === 0) this.canvas.dataset.frame = String(index);
     });
     this.render();
   }

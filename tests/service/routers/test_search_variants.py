@@ -169,6 +169,89 @@ def test_kinect_frames_and_the_best_hit_group(
         assert client.delete(largest.json()["status_url"]).status_code == 200
 
 
+def test_body_searches_on_a_part_of_the_body_for_the_examples(
+    live: LiveServer, library: tuple[Path, Path, list[Path]]
+) -> None:
+    """``body`` reaches the search that chooses the examples: their scores are that part's
+    distances (as ``/v1/clips/{id}/similar?body=…`` gives them); the JSON body's own part wins
+    over the query parameter's, a null one leaves it."""
+    walks = _walk_ids(live)
+    weights = {"HandRight": 1.0, "ElbowRight": 0.5}
+    response = _post(live, params={"body": "legs"}, json={"clip_id": walks[1], "body": weights})
+    assert response.status_code == 202, response.text
+    body = response.json()
+    assert body["query"]["body"] == {"name": "ElbowRight=0.5,HandRight=1", "weights": weights}
+    examples = body["examples"]
+    assert examples[0]["id"] == walks[1] and examples[0]["score"] == pytest.approx(0.0, abs=1e-6)
+    with live.client() as client:
+        assert client.delete(body["status_url"]).status_code == 200
+        similar = client.get(
+            f"/v1/clips/{walks[1]}/similar",
+            params={"body": "ElbowRight=0.5,HandRight=1", "k": body["candidates"]},
+        ).json()["results"]
+        whole = client.get(
+            f"/v1/clips/{walks[1]}/similar", params={"k": body["candidates"]}
+        ).json()["results"]
+    scores = {r["id"]: r["score"] for r in similar}
+    for example in examples[1:]:
+        assert example["score"] == pytest.approx(scores[example["id"]], rel=1e-9)
+    assert [r["score"] for r in whole] != [r["score"] for r in similar]
+    # null in the JSON body: the query parameter's part; an upload takes the parameter too
+    null = _post(live, params={"body": "arms"}, json={"clip_id": walks[1], "body": None})
+    assert null.status_code == 202, null.text
+    assert null.json()["query"]["body"]["name"] == "arms"
+    walk = library[2][2]
+    with walk.open("rb") as fh:
+        upload = _post(live, params={"body": "right-arm", "k": 3}, files={"file": (walk.name, fh)})
+    assert upload.status_code == 202, upload.text
+    assert upload.json()["query"]["body"]["name"] == "right-arm"
+    whole_body = _post(live, json={"clip_id": walks[1], "body": "whole"})
+    assert whole_body.status_code == 202 and "body" not in whole_body.json()["query"]
+    with live.client() as client:
+        for done in (null, upload, whole_body):
+            assert client.delete(done.json()["status_url"]).status_code == 200
+
+
+@pytest.mark.parametrize(
+    ("params", "body", "kind"),
+    [
+        ({}, {"body": "torso"}, "UnknownBodyPart"),
+        ({"body": "wings"}, {}, "UnknownBodyPart"),
+        ({}, {"body": {"Tail": 1.0}}, "UnknownJoint"),
+        ({}, {"body": "HandRight=2"}, "BodyWeight"),
+        ({}, {"body": {"HandRight": 0.0}}, "EmptyBody"),
+        ({}, {"body": "arms", "method": "stpm"}, "BodyMethod"),
+        ({"body": "arms", "method": "bag-of-codes"}, {}, "BodyMethod"),
+        ({}, {"body": ["arms"]}, "InvalidRequest"),
+        ({}, {"body": {"HandRight": "high"}}, "InvalidRequest"),
+        ({}, {"subsequence": True}, "SubsequenceVariants"),
+        ({"subsequence": "true"}, {}, "SubsequenceVariants"),
+        ({}, {"subsequence": "yes"}, "InvalidRequest"),
+        ({"subsequence": "maybe"}, {}, "InvalidRequest"),
+    ],
+)
+def test_bad_body_parts_and_subsequence_are_typed_422s(
+    live: LiveServer, params: dict[str, Any], body: dict[str, Any], kind: str
+) -> None:
+    walks = _walk_ids(live)
+    response = _post(live, params=params, json={"clip_id": walks[0], **body})
+    assert response.status_code == 422, response.text
+    assert response.json()["error"] == kind, response.text
+
+
+def test_a_bad_body_or_subsequence_is_refused_before_the_upload_is_read(live: LiveServer) -> None:
+    garbage = {"file": ("x.bvh", b"HIERARCHY\nnope\n")}
+    for params, kind in (
+        ({"body": "torso"}, "UnknownBodyPart"),
+        ({"subsequence": "true"}, "SubsequenceVariants"),
+    ):
+        response = _post(live, params=params, files=garbage)
+        assert response.status_code == 422 and response.json()["error"] == kind, response.text
+    refused = _post(live, params={"subsequence": "true"}, files=garbage).json()["detail"]
+    assert "whole library clips" in refused and "/v1/search?subsequence=true" in refused
+    assert _post(live, files=garbage).json()["error"] == "MotionFormat"
+
+
 def test_too_few_clips_of_one_skeleton_is_a_typed_422(live: LiveServer) -> None:
     walks = _walk_ids(live)
     # every generated run is a performer of its own
@@ -272,6 +355,9 @@ def test_the_openapi_document_names_the_route_and_its_body(live: LiveServer) -> 
     assert {"202", "200", "403", "404", "422"} <= set(operation["responses"])
     names = {p["name"] for p in operation["parameters"]}
     assert {"k", "candidates", "variants", "seconds", "seed", "loop", "group"} <= names
+    assert {"body", "subsequence"} <= names
+    request = schema["components"]["schemas"]["VariantsRequest"]["properties"]
+    assert {"body", "subsequence"} <= set(request)
 
 
 def test_select_examples_groups_by_the_synthesis_skeleton_test(
