@@ -21,6 +21,7 @@ import hashlib
 import json
 import math
 import os
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -29,8 +30,11 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from indexer.band_dtw import SequenceStore, stretch_distances
+from indexer.band_dtw import SequenceStore
 from indexer.errors import BundleError
+from indexer.features import LEG_COLUMNS
+from indexer.sequences import SequenceEncoder, resample
+from indexer.subsequence_kernels import running_sums, stretch_dtw
 from motion import skeleton
 from motion.normalise import NormalisedMotion
 
@@ -73,12 +77,24 @@ class SubsequenceParams:
         whole; larger ones go through the windows' first stage.
     regions : int
         Windows of the first stage whose neighbourhoods are compared by DTW.
+    region_margin : float
+        The neighbourhood of a window: its span widened on each side by this many times the
+        longest stretch compared.
     facing_bin_deg : float or None
         Turn the query about the vertical to the mean facing of each stretch, in bins of this
         many degrees (None: compare as normalised). A long take's frames keep the facing of
         its first frame removed, a query its own: the same action inside a take faces where
         the actor faced then (UTKinect: a segment's first frame and its recording's differ by
         21° in the median, up to 85°).
+    centre_stretches : bool
+        Centre the legs' stance of each stretch on the stretch itself, as the query's is
+        centred on the query (:mod:`indexer.subsequence_kernels`), instead of on the whole
+        take; needs the searcher's ``centre`` (an encoder with ``stance_centring``).
+    refine : bool
+        Re-fit each hit's start and length frame by frame (±1 hop, ±10 % length).
+    extend : float
+        Widen each hit over the overlapping stretches that score within ``1 + extend`` times
+        its own score (:func:`merge_hits`).
     """
 
     scales: tuple[float, ...] = (0.7, 0.85, 1.0, 1.2, 1.45)
@@ -87,7 +103,11 @@ class SubsequenceParams:
     whole_ratio: float = 1.5
     exact_up_to_frames: int = 100_000
     regions: int = 200
+    region_margin: float = 1.0
     facing_bin_deg: float | None = 15.0
+    centre_stretches: bool = True
+    refine: bool = False
+    extend: float = 0.0
 
     def validate(self) -> None:
         if not self.scales or any(not (0.1 <= s <= 10.0) for s in self.scales):
@@ -305,6 +325,70 @@ def rotate_motion(motion: NormalisedMotion, angle: float) -> NormalisedMotion:
     )
 
 
+def stance_centre(encoder: SequenceEncoder) -> FloatArray | None:
+    """``s · C_legs C_legsᵀ`` (d, d) of an encoder that centres the legs' stance, else None.
+
+    See :mod:`indexer.subsequence_kernels`: the code-space offset that centres a stretch's
+    stance on the stretch is ``(c̄_stretch − c̄_take) @`` this.
+    """
+    s = float(getattr(encoder, "stance_centring", 0.0) or 0.0)
+    if s <= 0.0:
+        return None
+    legs = np.asarray(encoder.components_, dtype=np.float64)[:, LEG_COLUMNS]
+    out: FloatArray = s * (legs @ legs.T)
+    return out
+
+
+class TurnableQuery:
+    """A query's sequence turned about the vertical by any angle, without re-reading it.
+
+    The frame features are linear in the joint positions per joint (root-relative positions
+    and velocities, and a root velocity of the clip's frame) or do not depend on the facing
+    (a root velocity in the travel or heading frame; the stance centring and the saturations
+    act on lengths), so turning the motion turns each 3-vector of its features: the features
+    are computed once, and each angle costs a small rotation and the projection, as
+    :meth:`indexer.sequences.SequenceEncoder.sequence` projects (checked against it in the
+    tests).
+    """
+
+    def __init__(self, encoder: SequenceEncoder, motion: NormalisedMotion) -> None:
+        self.encoder = encoder
+        features = encoder.features
+        self.frames = resample(features(motion), motion.fps, encoder.target_fps)
+        triples = [range(0, 60)]
+        at = 60
+        if features.root_velocity:
+            if features.velocity_frame == "clip":
+                triples.append(range(60, 63))
+            at = 63
+        if features.joint_velocity_s > 0:
+            triples.append(range(at, at + 60))
+        cols = np.concatenate([np.asarray(t, dtype=np.int64) for t in triples])
+        self.x, self.z = cols[0::3], cols[2::3]
+        self.partial: NDArray[np.bool_] | None = None
+        self.weights: FloatArray | None = None
+        if encoder.weigh_reliability:
+            w = resample(features.weights(motion), motion.fps, encoder.target_fps)
+            partial: NDArray[np.bool_] = np.asarray((w < 1.0).any(axis=1))
+            if partial.any():
+                self.partial, self.weights = partial, w[partial]
+
+    def sequence(self, angle: float) -> NDArray[np.float32]:
+        """The query's sequence turned by ``angle`` radians about +Y, shape (n, d)."""
+        c, s = math.cos(angle), math.sin(angle)
+        f = self.frames.copy()
+        x, z = self.frames[:, self.x], self.frames[:, self.z]
+        f[:, self.x] = c * x + s * z
+        f[:, self.z] = -s * x + c * z
+        centred = f - self.encoder.mean_
+        projected = centred @ self.encoder.components_.T
+        if self.partial is not None and self.weights is not None:
+            projected[self.partial] = self.encoder._weighted_projection(
+                centred[self.partial], self.weights
+            )
+        return np.ascontiguousarray(projected, dtype=np.float32)
+
+
 @dataclass(frozen=True)
 class StretchHit:
     """One stretch of a library sequence: its row, first frame, length (frames) and distance."""
@@ -336,6 +420,9 @@ class StretchSearch:
     decode : (mean, components), optional
         The sequence encoder's PCA (features ≈ mean + codes @ components, the first 60 being
         the joints): the stretches' facing is read from the decoded poses.
+    centre : ndarray of shape (d, d), optional
+        ``s · M`` of :mod:`indexer.subsequence_kernels` (:func:`stance_centre`): with
+        ``params.centre_stretches``, each stretch's stance is centred on the stretch.
     """
 
     store: SequenceStore
@@ -345,11 +432,22 @@ class StretchSearch:
     windows: WindowIndex | None = None
     windowing: Windowing | None = None
     decode: tuple[FloatArray, FloatArray] | None = None
+    centre: FloatArray | None = None
 
     def __post_init__(self) -> None:
         self.params.validate()
         self.sizes = np.diff(self.store.offsets) // max(self.store.dims, 1)
         self._facing: dict[int, NDArray[np.complex128]] = {}
+        self._sums: tuple[FloatArray, IntArray, FloatArray] | None = None
+        self._groups: dict[int, _WindowGroup] = {}
+
+    def centring(self) -> tuple[FloatArray, IntArray, FloatArray, FloatArray] | None:
+        """The kernel's centring arguments, or None when stretches are not centred."""
+        if not self.params.centre_stretches or self.centre is None:
+            return None
+        if self._sums is None:
+            self._sums = running_sums(self.store.flat, self.store.offsets, self.store.dims)
+        return (*self._sums, self.centre)
 
     def stretch_facing(self, rows: IntArray, starts: IntArray, lengths: IntArray) -> FloatArray:
         """The mean facing (radians) of every stretch, from the sequences' decoded poses."""
@@ -384,39 +482,107 @@ class StretchSearch:
         return self.windows
 
     def regions(
-        self, query: NDArray[Any], rows: IntArray, root: FloatArray | None = None
+        self,
+        query: NDArray[Any],
+        rows: IntArray,
+        root: FloatArray | None = None,
+        facing: FacingQuery | None = None,
     ) -> dict[int, list[tuple[int, int]]]:
         """First stage: per row, the (start, end) frame spans of the windows nearest the query.
 
         Only windows of the length nearest the query's (×1.25 either side) and of ``rows``
         count. ``root``: a body part's keyframe transform (:func:`indexer.weighted_steps.
-        body_metric`).
+        body_metric`). ``facing``: each window is compared with the query turned to the
+        window's mean facing (in bins of ``facing_bin_deg``, read from the window's absolute
+        facing bin), and with ``centre_stretches`` its stance is centred on the window.
         """
         win = self.window_index()
         n = query.shape[0]
+        group = self._window_group(n)
         allowed = np.zeros(len(self.store), dtype=bool)
         allowed[rows] = True
-        ratio = win.lengths / max(n, 1)
-        near = allowed[win.rows] & (ratio >= 0.8) & (ratio <= 1.25)
-        if not near.any() and allowed[win.rows].any():
-            # no window within ×1.25 (a query beyond the longest window): the nearest length
-            off = np.abs(np.log(ratio))
-            near = allowed[win.rows] & np.isclose(off, off[allowed[win.rows]].min())
-        idx = np.flatnonzero(near)
-        emb = win.embeddings[idx].astype(np.float64)
-        q = window_embedding(query, win.windowing.keyframes).astype(np.float64)
-        if root is not None:
-            k = root.shape[0]
-            emb = (emb.reshape(emb.shape[0], -1, k) @ root).reshape(emb.shape[0], -1)
-            q = (q.reshape(-1, k) @ root).ravel()
-        d = ((emb - q[None, :]) ** 2).sum(axis=1)
-        top = idx[np.argsort(d, kind="stable")[: self.params.regions]]
+        keep = allowed[group.rows]
+        keyframes = win.windowing.keyframes
+        bin_rad = math.radians(self.params.facing_bin_deg or 0.0)
+        turn = facing is not None and bin_rad > 0
+        shift = round(facing.yaw / bin_rad) if (turn and facing is not None) else 0
+        d = np.full(group.rows.shape[0], np.inf)
+        everywhere = bool(keep.all())
+        for b, lo, hi in group.bins:
+            sel: slice | IntArray = (
+                slice(lo, hi) if everywhere else np.flatnonzero(keep[lo:hi]) + lo
+            )
+            emb = group.embeddings[sel]
+            if emb.shape[0] == 0:
+                continue
+            rel = _wrap_bin(b - shift, group.n_bins) if turn else 0
+            seq = query if (rel == 0 or facing is None) else facing.encode(rel * bin_rad)
+            q = window_embedding(seq, keyframes)
+            if root is not None:
+                k = root.shape[0]
+                e64 = emb.astype(np.float64).reshape(emb.shape[0], -1, k) @ root
+                q64 = q.astype(np.float64).reshape(-1, k) @ root
+                d[sel] = ((e64 - q64[None]) ** 2).sum(axis=(1, 2))
+            else:
+                d[sel] = group.norms[sel] - 2.0 * (emb @ q) + float(q.astype(np.float64) @ q)
+        count = min(self.params.regions, int(np.isfinite(d).sum()))
+        if count == 0:
+            return {}
+        top = np.argpartition(d, count - 1)[:count]
+        top = top[np.argsort(d[top], kind="stable")]
         out: dict[int, list[tuple[int, int]]] = {}
         for i in top.tolist():
-            out.setdefault(int(win.rows[i]), []).append(
-                (int(win.starts[i]), int(win.starts[i] + win.lengths[i]))
+            out.setdefault(int(group.rows[i]), []).append(
+                (int(group.starts[i]), int(group.starts[i] + group.lengths[i]))
             )
         return out
+
+    def _window_group(self, n: int) -> _WindowGroup:
+        """The windows of the length nearest a query of ``n`` frames, sorted by facing bin,
+        their stance centred when stretches are (cached per length)."""
+        win = self.window_index()
+        present = np.unique(win.lengths)
+        length = int(present[np.argmin(np.abs(np.log(present / max(n, 1))))])
+        cached = self._groups.get(length)
+        if cached is not None:
+            return cached
+        idx = np.flatnonzero(win.lengths == length)
+        rows, starts, lengths = win.rows[idx], win.starts[idx], win.lengths[idx]
+        emb = win.embeddings[idx].astype(np.float32, copy=True)
+        centring = self.centring()
+        if centring is not None:
+            sums, sum_offsets, means, centre = centring
+            at = sum_offsets[rows] + starts
+            mean = (sums[at + lengths] - sums[at]) / lengths[:, None]
+            delta = (mean - means[rows]) @ centre
+            keyframes = win.windowing.keyframes
+            emb -= (np.tile(delta, (1, keyframes)) / math.sqrt(keyframes)).astype(np.float32)
+        bin_rad = math.radians(self.params.facing_bin_deg or 0.0)
+        n_bins = max(1, round(2 * math.pi / bin_rad)) if bin_rad > 0 else 1
+        if n_bins > 1 and self.decode is not None:
+            yaw = self.stretch_facing(rows, starts, lengths)
+            absolute = np.mod(np.round(yaw / bin_rad).astype(np.int64), n_bins)
+        else:
+            absolute = np.zeros(rows.shape[0], dtype=np.int64)
+        order = np.argsort(absolute, kind="stable")
+        absolute = absolute[order]
+        edges = np.flatnonzero(np.diff(absolute)) + 1
+        lo = np.concatenate([[0], edges]).astype(np.int64)
+        hi = np.concatenate([edges, [absolute.shape[0]]]).astype(np.int64)
+        emb = np.ascontiguousarray(emb[order])
+        group = _WindowGroup(
+            rows=rows[order],
+            starts=starts[order],
+            lengths=lengths[order],
+            embeddings=emb,
+            norms=(emb.astype(np.float64) ** 2).sum(axis=1),
+            bins=[(int(absolute[a]), int(a), int(b)) for a, b in zip(lo, hi, strict=True)]
+            if absolute.size
+            else [],
+            n_bins=n_bins,
+        )
+        self._groups[length] = group
+        return group
 
     def tasks(
         self, n: int, rows: IntArray, regions: dict[int, list[tuple[int, int]]] | None
@@ -433,7 +599,8 @@ class StretchSearch:
                 whole.append(True)
                 continue
             spans = [(0, m)] if regions is None else regions.get(r, [])
-            for a, b in _union(spans, margin=max(lengths)):
+            margin = round(self.params.region_margin * max(lengths))
+            for a, b in _union(spans, margin=margin):
                 for length in lengths:
                     first, last = max(0, a), min(b, m) - length
                     if last < first:
@@ -452,21 +619,25 @@ class StretchSearch:
         root: FloatArray | None = None,
         facing: FacingQuery | None = None,
         exhaustive: bool = False,
+        timings: dict[str, float] | None = None,
     ) -> list[StretchHit]:
         """The ``k`` best stretches (merged per clip) of ``rows`` (all when None), best first.
 
         ``steps``: a weighted step cost (the query's reliability or a body part); ``root``: the
         body part's first-stage transform; ``facing``: turn the query to each stretch's facing
         (:class:`FacingQuery`), in bins of ``facing_bin_deg``; ``exhaustive``: scan every
-        stretch whatever the library's size (no first stage).
+        stretch whatever the library's size (no first stage); ``timings``: filled with
+        ``select_ms`` (the first stage, if any, and the stretches' facing), ``dtw_ms`` and
+        the number of ``stretches`` compared.
         """
+        t0 = time.perf_counter()
         q = np.ascontiguousarray(query, dtype=np.float64)
         n = q.shape[0]
         if rows is None:
             rows = np.arange(len(self.store), dtype=np.int64)
         regions = None
         if not exhaustive and int(self.sizes[rows].sum()) > self.params.exact_up_to_frames:
-            regions = self.regions(q, rows, root)
+            regions = self.regions(q, rows, root, facing)
         tasks, whole = self.tasks(n, rows, regions)
         if tasks.shape[0] == 0:
             return []
@@ -476,50 +647,129 @@ class StretchSearch:
         local = np.arange(int(offsets[-1])) - offsets[task_of]
         starts = tasks[task_of, 2] + local * tasks[task_of, 4]
         lengths = tasks[task_of, 1]
-        bins = np.zeros(starts.shape[0], dtype=np.int64)
-        bin_rad = math.radians(self.params.facing_bin_deg or 0.0)
-        if facing is not None and bin_rad > 0:
-            delta = self.stretch_facing(tasks[task_of, 0], starts, lengths) - facing.yaw
-            bins = np.round(np.angle(np.exp(1j * delta)) / bin_rad).astype(np.int64)
-        # runs of consecutive stretches of one task in one facing bin: the kernel's tasks
-        cut = np.flatnonzero((np.diff(task_of) != 0) | (np.diff(bins) != 0)) + 1
-        run_lo = np.concatenate([[0], cut]).astype(np.int64)
-        run_hi = np.concatenate([cut, [starts.shape[0]]]).astype(np.int64)
-        run_tasks = np.stack(
-            [
-                tasks[task_of[run_lo], 0],
-                lengths[run_lo],
-                starts[run_lo],
-                starts[run_hi - 1],
-                tasks[task_of[run_lo], 4],
-            ],
-            axis=1,
-        )
-        window = max(0, round(self.params.window_s * self.fps))
-        dist = np.empty(starts.shape[0])
-        for b in np.unique(bins[run_lo]).tolist():
-            sel = np.flatnonzero(bins[run_lo] == b)
-            qb = q if (facing is None or b == 0) else facing.encode(b * bin_rad)
-            if steps is None:
-                d, _ = stretch_distances(
-                    self.store, qb, run_tasks[sel], window, squared=self.squared
-                )
-            else:
-                d, _ = stretch_distances(
-                    self.store,
-                    steps.extend(qb),
-                    run_tasks[sel],
-                    window,
-                    squared=self.squared,
-                    weights=steps.step_weights(self.store.dims),
-                    basis=steps.basis,
-                )
-            at = np.concatenate([np.arange(run_lo[i], run_hi[i]) for i in sel.tolist()])
-            dist[at] = d
+        bins = self.facing_bins(tasks[task_of, 0], starts, lengths, facing)
+        t1 = time.perf_counter()
+        dist = self.distances(q, tasks[task_of, 0], starts, lengths, bins, steps, facing)
+        if timings is not None:
+            timings["select_ms"] = (t1 - t0) * 1e3
+            timings["dtw_ms"] = (time.perf_counter() - t1) * 1e3
+            timings["stretches"] = float(starts.shape[0])
         # the duration gate of whole-clip ranking: clips over 3× shorter rank after all others
         gated = whole[task_of] & (lengths * 3 < n)
         scores = dist + np.where(gated, _GATED, 0.0)
-        return merge_hits(tasks[task_of, 0], starts, lengths, scores, whole[task_of], k)
+        hits = merge_hits(
+            tasks[task_of, 0], starts, lengths, scores, whole[task_of], k, self.params.extend
+        )
+        if self.params.refine:
+            hits = self.refine(q, hits, steps, facing)
+        return hits
+
+    def facing_bins(
+        self, rows: IntArray, starts: IntArray, lengths: IntArray, facing: FacingQuery | None
+    ) -> IntArray:
+        """Each stretch's facing relative to the query's, in bins (0 without ``facing``)."""
+        bin_rad = math.radians(self.params.facing_bin_deg or 0.0)
+        if facing is None or bin_rad <= 0 or rows.shape[0] == 0:
+            return np.zeros(rows.shape[0], dtype=np.int64)
+        delta = self.stretch_facing(rows, starts, lengths) - facing.yaw
+        out: IntArray = np.round(np.angle(np.exp(1j * delta)) / bin_rad).astype(np.int64)
+        return out
+
+    def distances(
+        self,
+        query: FloatArray,
+        rows: IntArray,
+        starts: IntArray,
+        lengths: IntArray,
+        bins: IntArray,
+        steps: ExtendedSteps | None,
+        facing: FacingQuery | None,
+    ) -> FloatArray:
+        """Banded DTW of every stretch against the query turned to its facing bin."""
+        if rows.shape[0] == 0:
+            return np.zeros(0)
+        bin_rad = math.radians(self.params.facing_bin_deg or 0.0)
+        present, which = np.unique(bins, return_inverse=True)
+        turned = [
+            query if (facing is None or b == 0) else facing.encode(b * bin_rad)
+            for b in present.tolist()
+        ]
+        weights = basis = None
+        if steps is not None:
+            turned = [steps.extend(t) for t in turned]
+            weights = steps.step_weights(self.store.dims)
+            basis = steps.basis
+        return stretch_dtw(
+            np.stack([np.asarray(t, dtype=np.float64) for t in turned]),
+            which.astype(np.int64).ravel(),
+            self.store.flat,
+            self.store.offsets,
+            self.store.dims,
+            rows,
+            starts,
+            lengths,
+            max(0, round(self.params.window_s * self.fps)),
+            squared=self.squared,
+            weights=weights,
+            basis=basis,
+            centring=self.centring(),
+        )
+
+    def refine(
+        self,
+        query: FloatArray,
+        hits: list[StretchHit],
+        steps: ExtendedSteps | None,
+        facing: FacingQuery | None,
+    ) -> list[StretchHit]:
+        """Each stretch hit re-fitted: every start within a hop and length within 10 %."""
+        hop = max(1, round(self.params.hop_s * self.fps))
+        out: list[StretchHit] = []
+        for h in hits:
+            if h.whole:
+                out.append(h)
+                continue
+            m = int(self.sizes[h.row])
+            spread = max(1, round(0.1 * h.length))
+            cand = [
+                (s, n)
+                for s in range(h.start - hop + 1, h.start + hop)
+                for n in range(h.length - spread, h.length + spread + 1)
+                if s >= 0 and n >= 2 and s + n <= m
+            ]
+            starts = np.asarray([c[0] for c in cand], dtype=np.int64)
+            lengths = np.asarray([c[1] for c in cand], dtype=np.int64)
+            rows = np.full(starts.shape[0], h.row, dtype=np.int64)
+            bins = self.facing_bins(rows, starts, lengths, facing)
+            d = self.distances(query, rows, starts, lengths, bins, steps, facing)
+            best = int(np.argmin(d))
+            if d[best] < h.score:
+                out.append(
+                    StretchHit(h.row, int(starts[best]), int(lengths[best]), float(d[best]),
+                               False, h.merged)
+                )  # fmt: skip
+            else:
+                out.append(h)
+        return sorted(out, key=lambda h: h.score)
+
+
+@dataclass
+class _WindowGroup:
+    """The first stage's windows of one length, sorted by absolute facing bin."""
+
+    rows: IntArray
+    starts: IntArray
+    lengths: IntArray
+    embeddings: NDArray[np.float32]
+    norms: FloatArray
+    bins: list[tuple[int, int, int]]
+    n_bins: int
+
+
+def _wrap_bin(b: int, n_bins: int) -> int:
+    """A bin difference wrapped to (−n_bins / 2, n_bins / 2]."""
+    b = b % n_bins
+    return b - n_bins if b > n_bins // 2 else b
 
 
 def _union(spans: Sequence[tuple[int, int]], margin: int) -> list[tuple[int, int]]:
@@ -540,34 +790,49 @@ def merge_hits(
     scores: FloatArray,
     whole: NDArray[np.bool_],
     k: int,
+    extend: float = 0.0,
 ) -> list[StretchHit]:
     """The ``k`` best stretches, best first; a stretch overlapping a better one of the same
     sequence is merged into it, so every hit is a separate moment.
 
     A hit's ``merged`` counts the stretches merged into it that score better than the next
-    separate moment (the scan stops there).
+    separate moment (the scan stops there). ``extend`` > 0: a merged stretch scoring within
+    ``1 + extend`` times its hit's score widens the hit to cover it (the moment is where the
+    query matches nearly as well as at its best), and the scan goes on while a stretch could
+    still widen a hit.
     """
     order = np.argsort(scores, kind="stable")
     kept: list[StretchHit] = []
     merged: list[int] = []
-    spans: dict[int, list[tuple[int, int, int]]] = {}
+    spans: dict[int, list[list[int]]] = {}
+    limit = math.inf
     for i in order.tolist():
         r, s, length = int(rows[i]), int(starts[i]), int(lengths[i])
+        score = float(scores[i])
+        if score > limit:
+            break
         taken = spans.setdefault(r, [])
-        hit_at = next((j for a, b, j in taken if s < b and a < s + length), None)
+        hit_at = next((span for span in taken if s < span[1] and span[0] < s + length), None)
         if hit_at is not None:
-            merged[hit_at] += 1
+            j = hit_at[2]
+            merged[j] += 1
+            if extend > 0 and not kept[j].whole and score <= (1.0 + extend) * kept[j].score:
+                hit_at[0], hit_at[1] = min(hit_at[0], s), max(hit_at[1], s + length)
             continue
         if len(kept) == k:
-            # further stretches only add to the kept hits' merge counts; stop at the first
-            # that could open a new hit
-            break
-        taken.append((s, s + length, len(kept)))
-        kept.append(StretchHit(r, s, length, float(scores[i]), bool(whole[i])))
+            # further stretches only add to the kept hits' merge counts (or widen them);
+            # stop at the first that could open a new hit
+            if extend <= 0:
+                break
+            limit = (1.0 + extend) * max(h.score for h in kept)
+            continue
+        taken.append([s, s + length, len(kept)])
+        kept.append(StretchHit(r, s, length, score, bool(whole[i])))
         merged.append(0)
+    ends = {span[2]: (span[0], span[1]) for taken in spans.values() for span in taken}
     return [
-        StretchHit(h.row, h.start, h.length, h.score, h.whole, m)
-        for h, m in zip(kept, merged, strict=True)
+        StretchHit(h.row, ends[j][0], ends[j][1] - ends[j][0], h.score, h.whole, m)
+        for j, (h, m) in enumerate(zip(kept, merged, strict=True))
     ]
 
 

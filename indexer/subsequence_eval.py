@@ -34,7 +34,13 @@ from indexer.band_dtw import SequenceStore
 from indexer.features import BASELINE_FEATURES
 from indexer.library import LabelledLibrary
 from indexer.sequences import SequenceEncoder, resample
-from indexer.subsequence import StretchHit, StretchSearch, SubsequenceParams, open_end_hits
+from indexer.subsequence import (
+    StretchHit,
+    StretchSearch,
+    SubsequenceParams,
+    open_end_hits,
+    stance_centre,
+)
 from indexer.subsequence_search import query_stretches
 from motion.errors import MotionError
 from motion.normalise import NormalisedMotion
@@ -151,14 +157,22 @@ def _score(
     return good / max(len(hits), 1) if hits else 0.0, shown
 
 
-def _summary(labels: Sequence[str], precision: Sequence[float]) -> dict[str, Any]:
+def _summary(
+    labels: Sequence[str], precision: Sequence[float], groups: Sequence[str] | None = None
+) -> dict[str, Any]:
     per: dict[str, list[float]] = {}
     for lab, p in zip(labels, precision, strict=True):
         per.setdefault(lab, []).append(p)
-    return {
+    out: dict[str, Any] = {
         "p_at_k": round(float(np.mean(precision)), 4) if precision else None,
         "per_class": {c: round(float(np.mean(v)), 4) for c, v in sorted(per.items())},
     }
+    if groups is not None:
+        by: dict[str, list[float]] = {}
+        for g, p in zip(groups, precision, strict=True):
+            by.setdefault(g, []).append(p)
+        out["per_group"] = {g: round(float(np.mean(v)), 4) for g, v in sorted(by.items())}
+    return out
 
 
 def run_subsequence_eval(
@@ -189,6 +203,7 @@ def run_subsequence_eval(
         encoder.target_fps,
         params,
         decode=(encoder.mean_, encoder.components_),
+        centre=stance_centre(encoder),
     )
     base_seqs = [
         resample(BASELINE_FEATURES(r.motion), r.motion.fps, encoder.target_fps) for r in recordings
@@ -233,7 +248,7 @@ def run_subsequence_eval(
         "hours": round(sum(r.duration_s for r in recordings) / 3600.0, 3),
         "method": "subsequence (banded DTW over stretches, facing-aligned)",
         "parameters": {**asdict(params), "scales": list(params.scales)},
-        **_summary(queries.labels, ours),
+        **_summary(queries.labels, ours, queries.groups),
         "timings": {
             "fit_s": round(fit_s, 2),
             "query_ms_p50": round(float(np.median(query_ms)), 1),
@@ -243,7 +258,7 @@ def run_subsequence_eval(
     if baselines:
         result["baselines"] = {
             "subsequence_dtw": {
-                **_summary(queries.labels, theirs),
+                **_summary(queries.labels, theirs, queries.groups),
                 "query_ms_p50": round(float(np.median(baseline_ms)), 1),
             }
         }

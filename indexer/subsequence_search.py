@@ -24,11 +24,12 @@ from indexer.subsequence import (
     StretchHit,
     StretchSearch,
     SubsequenceParams,
+    TurnableQuery,
     WindowIndex,
     Windowing,
     mean_facing,
     read_sidecar,
-    rotate_motion,
+    stance_centre,
     write_sidecar,
 )
 from motion.errors import MotionError
@@ -68,6 +69,7 @@ def _searcher(library: LibraryIndex) -> StretchSearch:
         windows=windows,
         windowing=Windowing(fps=fps),
         decode=(library.model.sequences.mean_, library.model.sequences.components_),
+        centre=stance_centre(library.model.sequences),
     )
     library._stretch_search = searcher  # type: ignore[attr-defined]
     return searcher
@@ -94,6 +96,7 @@ def query_stretches(
     code: ClipCode | None = None,
     part: BodyQuery | None = None,
     exhaustive: bool = False,
+    timings: dict[str, float] | None = None,
 ) -> list[StretchHit]:
     """The ``k`` best stretches for a query motion, its sequence turned to each stretch's
     facing; ``code``: the query already encoded by ``encoder``; ``part``: a body part."""
@@ -108,11 +111,9 @@ def query_stretches(
         rows=rows,
         steps=part.steps if part is not None else reliability,
         root=part.root if part is not None else None,
-        facing=FacingQuery(
-            yaw=mean_facing(motion),
-            encode=lambda angle: encoder.sequence(rotate_motion(motion, angle)),
-        ),
+        facing=FacingQuery(yaw=mean_facing(motion), encode=TurnableQuery(encoder, motion).sequence),
         exhaustive=exhaustive,
+        timings=timings,
     )
 
 
@@ -143,6 +144,7 @@ def search_stretches(
         return [], {"encode_ms": (t1 - t0) * 1e3}
     searcher = _searcher(library)
     rows = np.searchsorted(ids, allowed).astype(np.int64)
+    stages: dict[str, float] = {}
     found = query_stretches(
         searcher,
         library.model.sequences,
@@ -152,6 +154,7 @@ def search_stretches(
         code=code,
         part=part,
         exhaustive=method == "band-dtw",
+        timings=stages,
     )
     t2 = time.perf_counter()
     records = {r.id: r for r in library.bundle.records([int(ids[h.row]) for h in found])}
@@ -176,6 +179,7 @@ def search_stretches(
     timings = {
         "encode_ms": (t1 - t0) * 1e3,
         "stretch_ms": (t2 - t1) * 1e3,
+        **{f"stretch_{n}": v for n, v in stages.items() if n.endswith("_ms")},
         "total_ms": (time.perf_counter() - t0) * 1e3,
     }
     return hits, timings

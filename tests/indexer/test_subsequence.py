@@ -20,6 +20,7 @@ from indexer.subsequence import (
     merge_hits,
     read_sidecar,
     rotate_motion,
+    stance_centre,
 )
 from indexer.subsequence_eval import iou
 from indexer.subsequence_search import SubsequenceMethodError, query_stretches, record_windows
@@ -94,6 +95,7 @@ def _searcher(take: Take, params: SubsequenceParams | None = None) -> StretchSea
         encoder.target_fps,
         params or SubsequenceParams(),
         decode=(encoder.mean_, encoder.components_),
+        centre=stance_centre(encoder),
     )
 
 
@@ -204,3 +206,80 @@ def test_library_search_inside_clips(built: tuple[Path, Path], tmp_path: Path) -
         assert not (index / SIDECAR_JSON).exists() or (
             read_sidecar(index, library.bundle.manifest) is None
         )
+
+
+def test_the_kernel_is_banded_dtw_of_each_stretch_to_its_query() -> None:
+    """One call, two queries: each stretch against the query it names, offsets included."""
+    from indexer.subsequence_kernels import running_sums, stretch_dtw
+
+    rng = np.random.default_rng(2)
+    seqs = [rng.normal(size=(40, 3)), rng.normal(size=(25, 3)).astype(np.float32)]
+    store = SequenceStore(seqs)
+    queries = rng.normal(size=(2, 10, 3))
+    rows = np.array([0, 0, 1, 1])
+    starts = np.array([0, 17, 3, 10])
+    lengths = np.array([12, 20, 9, 15])
+    which = np.array([0, 1, 1, 0])
+    dist = stretch_dtw(queries, which, store.flat, store.offsets, 3, rows, starts, lengths, 2)
+    expected = [
+        band_dtw(queries[w], np.asarray(seqs[r][s : s + n], float), 2, squared=True)
+        for r, s, n, w in zip(rows, starts, lengths, which, strict=True)
+    ]
+    np.testing.assert_allclose(dist, expected, rtol=1e-9)
+    # centring: the stretch minus (its mean − its row's mean) @ centre
+    centre = rng.normal(size=(3, 3))
+    sums = running_sums(store.flat, store.offsets, 3)
+    got = stretch_dtw(
+        queries, which, store.flat, store.offsets, 3, rows, starts, lengths, 2,
+        centring=(*sums, centre),
+    )  # fmt: skip
+    shifted = []
+    for r, s, n, w in zip(rows, starts, lengths, which, strict=True):
+        part = np.asarray(seqs[r][s : s + n], float)
+        delta = (part.mean(axis=0) - np.asarray(seqs[r], float).mean(axis=0)) @ centre
+        shifted.append(band_dtw(queries[w], part - delta, 2, squared=True))
+    np.testing.assert_allclose(got, shifted, rtol=1e-6)
+    with pytest.raises(ValueError, match="outside"):
+        stretch_dtw(queries, which, store.flat, store.offsets, 3, rows, starts + 20, lengths, 2)
+
+
+def test_a_turnable_query_is_the_turned_motion_encoded(take: Take) -> None:
+    from indexer.subsequence import TurnableQuery
+
+    turnable = TurnableQuery(take.encoder, take.other_wave)
+    for degrees in (0.0, 45.0, -120.0):
+        angle = float(np.radians(degrees))
+        np.testing.assert_allclose(
+            turnable.sequence(angle),
+            take.encoder.sequence(rotate_motion(take.other_wave, angle)),
+            atol=1e-3,
+        )
+
+
+def test_the_windows_first_stage_finds_a_turned_wave(take: Take) -> None:
+    """Forced on (no frame limit) with few regions: the windows are compared with the query
+    turned to their facing and centred on themselves, so the turned wave is still found."""
+    query = rotate_motion(take.other_wave, float(np.radians(60.0)))
+    staged = SubsequenceParams(exact_up_to_frames=0, regions=3, region_margin=0.25)
+    timings: dict[str, float] = {}
+    searcher = _searcher(take, staged)
+    hit = query_stretches(searcher, take.encoder, query, 1, timings=timings)[0]
+    assert iou(_seconds(take, hit.start, hit.length), take.wave) >= 0.5
+    exhaustive = query_stretches(searcher, take.encoder, query, 1, exhaustive=True)[0]
+    assert hit.score == pytest.approx(exhaustive.score, rel=1e-6)
+    assert 0 < timings["stretches"] < take.frames
+
+
+def test_a_hit_widens_over_the_stretches_that_match_nearly_as_well() -> None:
+    rows = np.zeros(5, dtype=np.int64)
+    starts = np.array([10, 14, 30, 5, 36])
+    lengths = np.full(5, 10)
+    scores = np.array([1.0, 1.04, 2.0, 1.5, 2.1])
+    whole = np.zeros(5, dtype=bool)
+    plain = merge_hits(rows, starts, lengths, scores, whole, 2)
+    assert [(h.start, h.length) for h in plain] == [(10, 10), (30, 10)]
+    wide = merge_hits(rows, starts, lengths, scores, whole, 2, extend=0.1)
+    # 14–24 scores within 10 % of 10–20: the hit spans 10–24; 5–15 (1.5) is merged, not
+    # covered; 36–46 (2.1, within 10 % of 2.0) widens the second hit after k were found
+    assert [(h.start, h.length) for h in wide] == [(10, 14), (30, 16)]
+    assert [h.merged for h in wide] == [2, 1]

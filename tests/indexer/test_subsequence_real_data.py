@@ -2,10 +2,12 @@
 
 UTKinect s01–s05: every one of the 100 segments searched inside the continuous recordings of
 the other four subjects (eight recordings, 0.24 h); a returned stretch is a hit when its IoU
-with an interval of the query's action is at least 0.5. Measured 2026-12-22: precision at 5
-0.522 against plain subsequence DTW's 0.234 in the same run. Issue 19's target is 0.6: not met
+with an interval of the query's action is at least 0.5. Measured 2026-12-22 with each
+stretch's stance centred on the stretch: precision at 5 0.558 (queries of s01–s03, where it
+was chosen, 0.537; of s04–s05, the check, 0.590) against plain subsequence DTW's 0.234 in the
+same run (0.522 before the per-stretch centring). Issue 19's target is 0.6: not met
 (docs/retrieval.md, "Subsequence search"), so the floor asserted here is the measured figure
-rounded down, with the lead over the baseline.
+rounded down, with the lead over the baseline, on both parts.
 
 Bandai-Namco: dataset-2's clips assembled into 1.08 h of long takes with blended transitions
 (``mocap eval assemble-bandai``, in the test's temporary folder), every fourth clip a query
@@ -45,10 +47,15 @@ def test_utkinect_segments_found_inside_the_other_subjects_recordings(
         "--intervals", utk / "continuous" / "intervals.csv",
     )  # fmt: skip
     ours, base = result["p_at_k"], result["baselines"]["subsequence_dtw"]["p_at_k"]
-    print(json.dumps({"p_at_5": ours, "subsequence_dtw": base, "per_class": result["per_class"]}))
+    groups = result["per_group"]
+    development = sum(groups[s] for s in ("s01", "s02", "s03")) / 3
+    check = sum(groups[s] for s in ("s04", "s05")) / 2
+    print(json.dumps({"p_at_5": ours, "subsequence_dtw": base, "per_class": result["per_class"],
+                      "development": development, "check": check}))  # fmt: skip
     assert result["n_queries"] == 100 and len(result["recordings"]) == 10
     assert ours >= base + 0.2
-    assert ours >= 0.5
+    assert ours >= 0.55
+    assert development >= 0.52 and check >= 0.55
 
 
 def test_bandai_namco_clips_found_inside_assembled_long_takes(

@@ -98,3 +98,24 @@ def test_eval_subsequence_scores_the_default_beside_the_baseline(
     broken.write_text("recording,label,start_s,end_s\nr1_take.jsonl,wave,3,x\n")
     bad = mocap(*args[:5], "--intervals", broken, "--group-column", "")
     assert bad.returncode == 2 and f"{broken}:2" in bad.stderr.replace("\n", "")
+
+
+def test_bench_subsequence_grows_takes_and_scores_the_first_stage(
+    mocap: Mocap, long_take: dict[str, Path], tmp_path: Path
+) -> None:
+    """A tiny run: the take grown to 0.02 h, the windows' first stage forced on (no frame
+    limit), the exhaustive scan beside it."""
+    root = long_take["root"]
+    index = tmp_path / "index"
+    assert mocap("index", "build", long_take["take"], "--index", index).returncode == 0
+    run = mocap(
+        "bench", "subsequence", root / "queries", "--index", index, "--hours", "0.02",
+        "--queries", "2", "--query-s", "1.5", "--exact-up-to-frames", "0", "--regions", "20",
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr
+    result = json.loads(run.stdout)
+    assert result["hours"] >= 0.015 and result["queries"] == 2 and result["windows"] > 0
+    assert result["parameters"]["regions"] == 20
+    assert 0.0 <= result["recall_at_20"] <= 1.0
+    assert result["default"]["p50_ms"] > 0 and result["exhaustive"]["p50_ms"] > 0
+    assert set(result["memory"]) >= {"peak_rss_mb", "disk_sidecar_bytes"}
