@@ -10,12 +10,16 @@ w = 4 frames at 15 fps, and each comparison costs O((n + m)·w) instead of O(n·
 A query may carry a weight per frame and dimension (its reliability, see
 :meth:`indexer.sequences.SequenceEncoder.step_weights`): the squared step cost becomes
 Σ_k w_ik (a_ik − b_jk)², so that what the sensor did not see counts less.
+
+A search that keeps only the best k (``keep``, :func:`keep_best`) abandons each comparison
+once it is sure to exceed the k-th best found so far (early abandoning): the top k are those
+of the full computation, the others get lower bounds (docs/retrieval.md, "Scale").
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -26,14 +30,34 @@ from numpy.typing import NDArray
 FloatArray = NDArray[np.float64]
 AnyFloats = NDArray[np.floating[Any]]
 _INF = 1e300
+_NO_LIMIT = 1e100
+"""Limits at or above this abandon nothing (the kernels run with fastmath: no infinities)."""
 
 
 @numba.njit(cache=True, nogil=True, fastmath=True)
 def _band_dtw(
-    a: FloatArray, b: AnyFloats, window: int, squared: bool, weights: FloatArray
+    a: FloatArray,
+    b: AnyFloats,
+    window: int,
+    squared: bool,
+    weights: FloatArray,
+    limit: float = _INF,
 ) -> float:  # pragma: no cover - jitted
+    """The banded DTW distance, or, once it is sure to exceed ``limit``, a lower bound of it
+    that exceeds ``limit`` (early abandoning: every path crosses every row, and the step
+    costs are ≥ 0, so a row's cheapest cell bounds the total from below)."""
     weighted = weights.shape[0] > 0
     n, m = a.shape[0], b.shape[0]
+    if limit < 0.0:
+        return 0.0
+    # The limit on the row totals, a hair above the distance's so that rounding never
+    # abandons a comparison that would have ended exactly at the limit.
+    if limit >= _NO_LIMIT:
+        cap = _INF
+    elif squared:
+        cap = limit * limit * (n + m) * (1.0 + 1e-9) + 1e-300
+    else:
+        cap = limit * (n + m) * (1.0 + 1e-9) + 1e-300
     prev = np.empty(m + 1)
     cur = np.empty(m + 1)
     prev[0] = 0.0
@@ -44,6 +68,7 @@ def _band_dtw(
         lo = max(1, ((i - 1) * m) // n + 1 - window)
         hi = min(m, (i * m + n - 1) // n + window)
         left = _INF
+        row_min = _INF
         for j in range(lo, hi + 1):
             best = left
             if prev_lo <= j - 1 <= prev_hi and prev[j - 1] < best:
@@ -62,6 +87,9 @@ def _band_dtw(
                     d += t * t
             cur[j] = (d if squared else np.sqrt(d)) + best
             left = cur[j]
+            row_min = min(row_min, left)
+        if row_min > cap:
+            return float(np.sqrt(row_min / (n + m)) if squared else row_min / (n + m))
         prev, cur = cur, prev
         prev_lo, prev_hi = lo, hi
     if squared:
@@ -100,18 +128,25 @@ def _band_dtw_many(
     sub_hop: int,
     sub_mean: int,
     sub_most: int,
+    limits: FloatArray,
 ) -> FloatArray:  # pragma: no cover - jitted
     """Row r: DTW against sequence ``rows[r]``, extended by ``seq @ basis`` if it has columns.
 
     A sequence of more than ``sub_min`` frames (``sub_min > 0``) is compared by its stretches
     of ``sub_len`` frames, starting every ``sub_hop`` frames (and at its end; at most
     ``sub_most`` of them when that is above 1): the best one's distance, or with ``sub_mean``
-    their mean.
+    their mean. ``limits[r]``: abandon row r once its distance is sure to exceed it
+    (:func:`_band_dtw`); an empty array abandons nothing.
     """
     out = np.empty(rows.shape[0])
     dims = basis.shape[0]
     extend = basis.shape[1] > 0
+    bounded = limits.shape[0] > 0
     for r in numba.prange(rows.shape[0]):
+        limit = limits[r] if bounded else _INF
+        if limit < 0.0:
+            out[r] = 0.0  # a lower bound above the limit: the row cannot be among the best
+            continue
         c = rows[r]
         start, end = offsets[c], offsets[c + 1]
         seq = flat[start:end].reshape(((end - start) // dims, dims))
@@ -128,10 +163,21 @@ def _band_dtw_many(
                 sub_hop,
                 sub_mean,
                 sub_most,
+                limit,
             )
         else:
             out[r] = _best_stretch(
-                query, seq, window, squared, weights, sub_min, sub_len, sub_hop, sub_mean, sub_most
+                query,
+                seq,
+                window,
+                squared,
+                weights,
+                sub_min,
+                sub_len,
+                sub_hop,
+                sub_mean,
+                sub_most,
+                limit,
             )
     return out
 
@@ -148,23 +194,35 @@ def _best_stretch(
     sub_hop: int,
     sub_mean: int,
     sub_most: int,
+    limit: float = _INF,
 ) -> float:  # pragma: no cover - jitted
-    """DTW against ``seq`` whole, or against its best stretch (see :func:`_band_dtw_many`)."""
+    """DTW against ``seq`` whole, or against its best stretch (see :func:`_band_dtw_many`).
+
+    With a ``limit``: the distance, or a lower bound of it above ``limit``. The best stretch
+    abandons a stretch once it cannot beat ``min(limit, best so far)``; the mean, once the
+    stretches so far (the others cost ≥ 0) put the mean above ``limit``.
+    """
     m = seq.shape[0]
     if sub_min <= 0 or m <= sub_min or sub_len >= m:
-        return _band_dtw(query, seq, window, squared, weights)
-    best = _INF
-    total = 0.0
-    count = 0
+        return _band_dtw(query, seq, window, squared, weights, limit)
     last = m - sub_len
     if sub_most > 1:
         sub_hop = max(sub_hop, -(-last // (sub_most - 1)))
+    count = -(-last // sub_hop) + 1  # the starts 0, hop, 2 hop, … and ``last``
+    bounded = limit < _NO_LIMIT
+    best = _INF
+    total = 0.0
     s = 0
     while True:
-        d = _band_dtw(query, seq[s : s + sub_len], window, squared, weights)
+        if sub_mean == 0:
+            stretch_limit = min(limit, best) if bounded else _INF
+        else:
+            stretch_limit = count * limit - total if bounded else _INF
+        d = _band_dtw(query, seq[s : s + sub_len], window, squared, weights, stretch_limit)
         best = min(best, d)
         total += d
-        count += 1
+        if sub_mean != 0 and bounded and d > stretch_limit:
+            return float(total / count)  # the stretches left cost ≥ 0: a bound above ``limit``
         if s == last:
             break
         s = min(s + sub_hop, last)
@@ -172,6 +230,58 @@ def _best_stretch(
 
 
 _UNWEIGHTED = np.empty((0, 0))
+_UNLIMITED = np.empty(0)
+
+FIRST_CHUNK = 64
+"""Rows compared in full before the first limit is set (see :func:`keep_best`)."""
+
+
+def keep_best(
+    kernel: Callable[[NDArray[np.int64], FloatArray], FloatArray],
+    rows: NDArray[np.int64],
+    keep: int,
+    penalty: AnyFloats | None = None,
+) -> FloatArray:
+    """Distances to ``rows`` of which the ``keep`` smallest ``distance + penalty`` are exact.
+
+    ``kernel(rows, limits)`` returns, per row, its distance, or a lower bound of it above
+    ``limits[row]`` (early abandoning). The rows are taken in the given order (best guesses
+    first: a first stage's order) in chunks of growing size: the first ``max(keep,
+    FIRST_CHUNK)`` in full, then each chunk with the limit ``t − penalty``, ``t`` the
+    ``keep``-th smallest total so far. ``t`` only falls, so every row abandoned is sure to
+    total more than the final ``keep``-th smallest: the top ``keep`` (and their order, ties
+    included) are those of the exact distances, and every other value is a lower bound of
+    its distance above them.
+
+    Parameters
+    ----------
+    kernel : callable
+    rows : int64 array of shape (r,)
+    keep : int
+    penalty : ndarray of shape (r,), optional
+        Added to the distances to rank them (≥ 0; ≥ ``_NO_LIMIT`` only for rows that can
+        never be kept).
+
+    Returns
+    -------
+    ndarray of shape (r,)
+    """
+    total = rows.shape[0]
+    add = np.zeros(total) if penalty is None else np.asarray(penalty, dtype=np.float64)
+    if add.shape != (total,):
+        raise ValueError(f"penalty must have one value per row ({total}), got {add.shape}")
+    out = np.empty(total)
+    done = min(total, max(keep, FIRST_CHUNK))
+    out[:done] = kernel(rows[:done], _UNLIMITED)
+    step = done
+    while done < total:
+        scores = out[:done] + add[:done]
+        t = float(np.partition(scores, keep - 1)[keep - 1])
+        end = min(total, done + step)
+        limits = np.ascontiguousarray(t - add[done:end])
+        out[done:end] = kernel(rows[done:end], limits)
+        done, step = end, step * 2
+    return out
 
 
 def _query_weights(weights: AnyFloats | None, shape: tuple[int, ...]) -> FloatArray:
@@ -301,16 +411,23 @@ class SequenceStore:
         squared: bool = False,
         weights: AnyFloats | None = None,
         subsequence: Subsequence | None = None,
+        keep: int = 0,
+        penalty: AnyFloats | None = None,
     ) -> FloatArray:
         """Banded DTW from ``query`` (n, d) to the sequences ``rows`` (all when None).
 
         ``weights`` (n, d), optional: the query's step-cost weights (see the module docstring).
         ``subsequence``: compare long sequences by their best stretch (:class:`Subsequence`).
+        ``keep`` > 0: only the ``keep`` smallest ``distance + penalty`` need be exact (a
+        top-``keep`` search): see :func:`keep_best`. ``penalty`` (one per row, ≥ 0, optional):
+        what the caller adds to each distance (a duration gate).
         """
         q = np.ascontiguousarray(query, dtype=np.float64)
         if q.ndim != 2 or q.shape[1] != self.dims or q.shape[0] == 0:
             raise ValueError(f"query must be (frames, {self.dims}), got {q.shape}")
-        return self._run(q, rows, window, squared, weights, np.empty((self.dims, 0)), subsequence)
+        return self._run(
+            q, rows, window, squared, weights, np.empty((self.dims, 0)), subsequence, keep, penalty
+        )
 
     def distances_extended(
         self,
@@ -322,11 +439,14 @@ class SequenceStore:
         weights: AnyFloats,
         basis: AnyFloats,
         subsequence: Subsequence | None = None,
+        keep: int = 0,
+        penalty: AnyFloats | None = None,
     ) -> FloatArray:
         """Weighted banded DTW against the sequences ``rows``, each extended by ``seq @ basis``.
 
         ``query`` (n, d + u) is already extended, ``weights`` (n, d + u) weigh its dimensions
-        and ``basis`` has shape (d, u): see :mod:`indexer.weighted_steps`.
+        and ``basis`` has shape (d, u): see :mod:`indexer.weighted_steps`. ``keep``,
+        ``penalty``: as in :meth:`distances`.
         """
         b = np.ascontiguousarray(basis, dtype=np.float64)
         q = np.ascontiguousarray(query, dtype=np.float64)
@@ -339,7 +459,7 @@ class SequenceStore:
                 f"basis must be ({self.dims}, u) and the query (frames, {self.dims} + u), "
                 f"got {b.shape} and {q.shape}"
             )
-        return self._run(q, rows, window, squared, weights, b, subsequence)
+        return self._run(q, rows, window, squared, weights, b, subsequence, keep, penalty)
 
     def _run(
         self,
@@ -350,6 +470,8 @@ class SequenceStore:
         weights: AnyFloats | None,
         basis: FloatArray,
         subsequence: Subsequence | None,
+        keep: int = 0,
+        penalty: AnyFloats | None = None,
     ) -> FloatArray:
         """The kernel call both public methods share, on a checked query."""
         sub_min, sub_len, sub_hop = (
@@ -359,22 +481,32 @@ class SequenceStore:
         sub_most = subsequence.most if subsequence is not None else 0
         if rows is None:
             rows = np.arange(len(self), dtype=np.int64)
-        out: FloatArray = _band_dtw_many(
-            q,
-            self.flat,
-            self.offsets,
-            np.ascontiguousarray(rows, dtype=np.int64),
-            max(0, int(window)),
-            squared,
-            _query_weights(weights, q.shape),
-            basis,
-            sub_min,
-            sub_len,
-            sub_hop,
-            sub_mean,
-            sub_most,
-        )
-        return out
+        rows = np.ascontiguousarray(rows, dtype=np.int64)
+        w = _query_weights(weights, q.shape)
+        window = max(0, int(window))
+
+        def kernel(part: NDArray[np.int64], limits: FloatArray) -> FloatArray:
+            out: FloatArray = _band_dtw_many(
+                q,
+                self.flat,
+                self.offsets,
+                part,
+                window,
+                squared,
+                w,
+                basis,
+                sub_min,
+                sub_len,
+                sub_hop,
+                sub_mean,
+                sub_most,
+                limits,
+            )
+            return out
+
+        if keep <= 0 or keep >= rows.shape[0]:
+            return kernel(rows, _UNLIMITED)
+        return keep_best(kernel, rows, keep, penalty)
 
 
 def warm_up() -> None:

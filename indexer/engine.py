@@ -84,6 +84,11 @@ class RankingParams:
     candidate_fraction : float
         ... or this fraction of the library, when more (recall@20 against the exact ranking
         fell to 0.84 at 100,000 clips with 200 candidates and was 0.965 with 1,000).
+    candidate_cap : int or None
+        ... but the fraction's count at most this many (``candidates`` is always honoured),
+        so that the re-ranking's cost stops growing with the library: 1 % of 10⁶ clips would
+        be 10,000 DTW comparisons a query (docs/BENCHMARKS.md, "Query latency at 10⁶
+        clips"). None: no cap.
     exact_up_to : int
         Libraries of at most this many clips are re-ranked in full, so the default pipeline
         returns the exact ranking there (566 short Kinect clips: ≈ 12 ms a query).
@@ -107,6 +112,7 @@ class RankingParams:
     max_duration_ratio: float | None = 3.0
     candidates: int = 200
     candidate_fraction: float = 0.01
+    candidate_cap: int | None = 1000
     exact_up_to: int = 1000
     squared: bool = True
     subsequence_ratio: float | None = 2.0
@@ -143,38 +149,51 @@ class RankingParams:
         *,
         reliability: QueryReliability | None = None,
         part: BodySteps | None = None,
+        keep: int = 0,
     ) -> FloatArray:
         """Banded DTW from ``query`` to ``rows`` of ``store`` (all when None), duration-gated.
 
         With ``reliability``, the step cost counts the query's unreliable features less
         (:mod:`indexer.weighted_steps`); with ``part``, only a part of the body counts (its
-        weights already include the query's reliability).
+        weights already include the query's reliability). ``keep`` > 0: only the ``keep``
+        smallest values are exact, the others are lower bounds above them (early abandoning,
+        :func:`indexer.band_dtw.keep_best`): for a top-``keep`` search, whose result is the same.
         """
         lengths = np.diff(store.offsets) // store.dims
         window = self.window_frames(fps)
         sub = self.subsequence(fps)
-        if part is not None:
-            d = part.distances(store, query, rows, window, squared=self.squared, subsequence=sub)
-        elif reliability is None:
-            d = store.distances(query, rows, window, squared=self.squared, subsequence=sub)
-        else:
-            d = reliability.distances(
-                store, query, rows, window, squared=self.squared, subsequence=sub
-            )
-        return d + gate_penalty(
+        gate = gate_penalty(
             query.shape[0],
             lengths if rows is None else lengths[rows],
             self.max_duration_ratio,
             longer_ok=sub is not None,
         )
+        steps = part if part is not None else reliability
+        if steps is None:
+            d = store.distances(
+                query, rows, window, squared=self.squared, subsequence=sub, keep=keep, penalty=gate
+            )
+        else:
+            d = steps.distances(
+                store,
+                query,
+                rows,
+                window,
+                squared=self.squared,
+                subsequence=sub,
+                keep=keep,
+                penalty=gate,
+            )
+        return d + gate
 
     def candidate_count(self, library_size: int) -> int:
         """How many first-stage candidates to re-rank in a library of this size."""
         if library_size <= self.exact_up_to:
             return library_size
-        return min(
-            library_size, max(self.candidates, math.ceil(self.candidate_fraction * library_size))
-        )
+        share = math.ceil(self.candidate_fraction * library_size)
+        if self.candidate_cap is not None:
+            share = min(share, self.candidate_cap)
+        return min(library_size, max(self.candidates, share))
 
 
 @dataclass

@@ -9,6 +9,9 @@ distance between embeddings approximates banded DTW and serves the FAISS first s
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+import inspect
 from pathlib import Path
 from typing import Any
 
@@ -121,7 +124,9 @@ class SequenceEncoder(Estimator):
 
     @property
     def features(self) -> FrameFeatures:
-        return FrameFeatures.from_params(self.get_params())
+        # The fields are read directly: get_params() inspects the constructor's signature on
+        # every call (≈ 0.3 ms, three times a query).
+        return FrameFeatures.from_params({name: getattr(self, name) for name in _feature_names()})
 
     @property
     def embedding_dim(self) -> int:
@@ -236,6 +241,14 @@ class SequenceEncoder(Estimator):
         enc.components_ = np.asarray(arrays["components"], dtype=np.float64)
         enc.explained_variance_ratio_ = np.asarray(arrays["explained"], dtype=np.float64)
         return enc
+
+
+@functools.cache
+def _feature_names() -> tuple[str, ...]:
+    """The encoder's parameters that are :class:`FrameFeatures` fields."""
+    fields = {f.name for f in dataclasses.fields(FrameFeatures)}
+    params = inspect.signature(SequenceEncoder.__init__).parameters
+    return tuple(n for n in params if n in fields)
 
 
 def _load_any_version(path: str | Path) -> tuple[int, dict[str, Any], dict[str, NDArray[Any]]]:

@@ -57,8 +57,11 @@ class _ExtendedSteps:
         *,
         squared: bool,
         subsequence: Subsequence | None = None,
+        keep: int = 0,
+        penalty: NDArray[Any] | None = None,
     ) -> FloatArray:
-        """Weighted banded DTW from ``query`` (n, k) to ``rows`` of ``store`` (all when None)."""
+        """Weighted banded DTW from ``query`` (n, k) to ``rows`` of ``store`` (all when None);
+        ``keep``, ``penalty``: see :meth:`indexer.band_dtw.SequenceStore.distances`."""
         return store.distances_extended(
             self.extend(query),
             rows,
@@ -67,6 +70,8 @@ class _ExtendedSteps:
             weights=self.step_weights(store.dims),
             basis=self.basis,
             subsequence=subsequence,
+            keep=keep,
+            penalty=penalty,
         )
 
 

@@ -117,3 +117,85 @@ def test_warm_up_compiles_the_kernels_it_will_serve() -> None:
 
     warm_up()
     assert len(_band_dtw_many.signatures) >= 2  # the float32 (mapped) and float64 stores
+
+
+def _library(seed: int, count: int, dims: int) -> list[np.ndarray]:
+    """Random walks of 5–90 frames: some near a common motion, most not."""
+    rng = np.random.default_rng(seed)
+    base = np.cumsum(rng.normal(size=(30, dims)), axis=0)
+    out = []
+    for i in range(count):
+        n = int(rng.integers(5, 90))
+        if i % 4 == 0:
+            idx = np.linspace(0, 29, n)
+            out.append(base[np.round(idx).astype(int)] + rng.normal(scale=0.3, size=(n, dims)))
+        else:
+            out.append(np.cumsum(rng.normal(size=(n, dims)), axis=0))
+    return out
+
+
+def _check_top(full: np.ndarray, kept: np.ndarray, penalty: np.ndarray, keep: int) -> None:
+    """The kept run ranks the same top ``keep`` (values and order, ties included); every
+    other value is a lower bound of its distance above the ``keep``-th best."""
+    order_full = np.argsort(full + penalty, kind="stable")[:keep]
+    order_kept = np.argsort(kept + penalty, kind="stable")[:keep]
+    np.testing.assert_array_equal(order_kept, order_full)
+    np.testing.assert_array_equal(kept[order_full], full[order_full])
+    kth = (full + penalty)[order_full[-1]]
+    others = np.setdiff1d(np.arange(full.size), order_full)
+    assert (kept[others] <= full[others] + 1e-12).all()
+    assert (kept[others] + penalty[others] >= kth).all()
+
+
+@pytest.mark.parametrize("squared", [True, False])
+@pytest.mark.parametrize("sub", [None, "min", "mean"])
+def test_keeping_the_best_ranks_them_exactly_and_abandons_the_rest(
+    squared: bool, sub: str | None
+) -> None:
+    seqs = _library(5, 400, 4)
+    store = SequenceStore(seqs)
+    query = seqs[0][::2][:20].copy()
+    subsequence = None if sub is None else Subsequence(ratio=2.0, hop=4, reduce=sub, most=4)  # type: ignore[arg-type]
+    rng = np.random.default_rng(1)
+    rows = rng.permutation(len(seqs)).astype(np.int64)
+    lengths = np.array([len(s) for s in seqs])[rows]
+    penalty = np.where(lengths < 8, 1e6, 0.0)  # a duration gate
+    full = store.distances(query, rows, 3, squared=squared, subsequence=subsequence)
+    for keep in (1, 20, 100):
+        kept = store.distances(
+            query, rows, 3, squared=squared, subsequence=subsequence, keep=keep, penalty=penalty
+        )
+        _check_top(full, kept, penalty, keep)
+    abandoned = store.distances(query, rows, 3, squared=squared, subsequence=subsequence, keep=5)
+    assert (abandoned < full - 1e-9).sum() > 100  # most comparisons were cut short
+
+
+def test_keeping_the_best_with_weighted_extended_steps() -> None:
+    seqs = _library(8, 300, 5)
+    store = SequenceStore(seqs)
+    rng = np.random.default_rng(2)
+    basis = rng.normal(size=(5, 3))
+    query = np.concatenate([seqs[4][:25], seqs[4][:25] @ basis], axis=1)
+    weights = np.concatenate([np.ones((25, 5)), -rng.uniform(0, 0.9, size=(25, 3))], axis=1)
+    rows = np.arange(len(seqs), dtype=np.int64)
+    kw = {"squared": True, "weights": weights, "basis": basis}
+    full = store.distances_extended(query, rows, 2, **kw)  # type: ignore[arg-type]
+    kept = store.distances_extended(query, rows, 2, keep=10, **kw)  # type: ignore[arg-type]
+    _check_top(full, kept, np.zeros(len(seqs)), 10)
+
+
+def test_keep_best_takes_the_rows_in_order_and_checks_the_penalty() -> None:
+    from indexer.band_dtw import keep_best
+
+    calls: list[tuple[int, bool]] = []
+
+    def kernel(rows: np.ndarray, limits: np.ndarray) -> np.ndarray:
+        calls.append((len(rows), limits.size > 0))
+        return rows.astype(np.float64)
+
+    rows = np.arange(300, dtype=np.int64)
+    np.testing.assert_array_equal(keep_best(kernel, rows, 10), rows)
+    assert calls[0] == (64, False) and all(bounded for _, bounded in calls[1:])
+    assert sum(n for n, _ in calls) == 300
+    with pytest.raises(ValueError, match="penalty"):
+        keep_best(kernel, rows, 10, np.zeros(3))

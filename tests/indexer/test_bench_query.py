@@ -53,6 +53,27 @@ def test_bench_reports_flat_and_ivf_on_the_same_library(
     memory = result["memory"]
     assert memory["disk_bundle_bytes"] > 0 and memory["vectors_faiss_bytes"]["ivf"] > 0
     assert result["build_s"]["grow_flat"] >= 0 and result["cores"] >= 1
+    # the target's figures in one place, the default first stage against the flat reference
+    target = result["target"]
+    assert target["p50_ms"] <= target["p99_ms"] and 0.0 <= target["recall_at_20"] <= 1.0
+    assert target["read_p50_ms"] > 0 and target["peak_rss_mb"] > 0
+    assert result["reference_candidates"] == n  # 1,000 asked, the library is smaller
+    assert set(result["candidate_sweep"]) == ({"100"} if n == 120 else set())
+    # early abandoning changes nothing in the top 20
+    assert result["early_abandoning"]["same_top_k"] == 1.0
+
+
+def test_a_kept_growth_is_reused(built: tuple[Path, Path], tmp_path: Path) -> None:
+    _, index = built
+    kw = {"n_clips": 70, "n_queries": 1, "grow": "sequence", "nprobe_sweep": (1,)}
+    first = bench_query(index, keep_grown=tmp_path / "grown", progress=False, **kw)  # type: ignore[arg-type]
+    again = bench_query(index, keep_grown=tmp_path / "grown", progress=False, **kw)  # type: ignore[arg-type]
+    assert not first["build_s"]["reused"] and again["build_s"]["reused"]
+    assert (tmp_path / "grown" / "flat").is_dir()
+    other = bench_query(
+        index, keep_grown=tmp_path / "grown", progress=False, **{**kw, "n_clips": 80}
+    )  # type: ignore[arg-type]
+    assert not other["build_s"]["reused"] and other["clips"] == 80
 
 
 def test_cli_prints_json_and_refuses_an_unknown_growth(built: tuple[Path, Path]) -> None:
@@ -69,3 +90,7 @@ def test_cli_prints_json_and_refuses_an_unknown_growth(built: tuple[Path, Path])
     result = json.loads(ok.stdout)
     assert result["ivf"]["nlist"] == 8 and result["ivf"]["nprobe"] == 2
     assert "exhaustive" not in result
+    bad_sweep = runner.invoke(
+        app, ["bench", "query", "--index", str(index), "--candidate-sweep", "100,many"]
+    )
+    assert bad_sweep.exit_code == 2

@@ -106,3 +106,13 @@ def test_descriptors_without_bags_serve_stpm_and_refuse_bag_of_codes(library: tu
     assert np.all(np.isfinite(ranker.distances(no_bags[0], "stpm")))
     with pytest.raises(ValueError, match="no bag-of-codes"):
         ranker.distances(no_bags[0], "bag-of-codes")
+
+
+def test_the_candidate_fraction_is_capped_and_the_floor_honoured() -> None:
+    params = RankingParams()  # 200 at least, 1 % of the library, at most 1,000 from the 1 %
+    assert params.candidate_count(500) == 500  # re-ranked in full
+    assert params.candidate_count(50_000) == 500
+    assert params.candidate_count(100_000) == 1000
+    assert params.candidate_count(1_000_000) == 1000
+    assert RankingParams(candidate_cap=None).candidate_count(1_000_000) == 10_000
+    assert RankingParams(candidates=3000).candidate_count(1_000_000) == 3000
