@@ -27,6 +27,13 @@ right-leg     HipRight, KneeRight, AnkleRight, FootRight                        
 An arm is its elbow, wrist and hand: the Kinect's shoulder joints sit on the torso and move with
 its lean and twist (on MSR Action3D's arm actions, cross-subject, the mean AP of a01–a12 was
 0.499 without them and 0.490 with them, 0.456 for the whole body); ``upper`` keeps them.
+The named arm parts also compare each arm joint relative to its own shoulder, position and
+velocity (:attr:`Body.shoulder_relative`, :data:`ARM_SHOULDER_RELATIVE`): what the arm does
+about the shoulder it hangs from is the gesture, while the root-relative coordinates alone also
+carry the torso's lean and the subject's build. Issue 13's centred stance and joint velocities
+lifted the whole body on those actions (0.456 → 0.483) and not the arms (0.499 → 0.498): the
+stance is the legs', and the arms' velocities were already root-relative; the shoulder terms
+took the arms to 0.526. They are linear in the features, so the stored codes still serve.
 The root's velocity is how the whole body travels: it belongs to the legs (walking, running,
 jumping), not to an arm gesture, which should match whatever the legs do. One leg alone does
 not own it either. The root itself (HipCenter) is at the origin in every frame and carries no
@@ -91,6 +98,20 @@ _LEFT_LEG = _joints(*(j + "Left" for j in _LEG))
 _RIGHT_LEG = _joints(*(j + "Right" for j in _LEG))
 _TORSO = _joints("Spine", "ShoulderCenter", "Head", "ShoulderLeft", "ShoulderRight")
 
+_ARM_SHOULDER: dict[int, int] = {
+    skeleton.INDEX[j + side]: skeleton.INDEX["Shoulder" + side]
+    for side in ("Left", "Right")
+    for j in _ARM
+}
+"""Each arm joint and the shoulder it is measured from (:attr:`Body.shoulder_relative`)."""
+ARM_SHOULDER_RELATIVE = 4.0
+"""The shoulder-relative weight of the named arm parts (``arms``, ``left-arm``, ``right-arm``):
+four times the root-relative. Chosen on MSR Action3D's arm actions, cross-subject, the queries
+of subjects 1–5 (mean AP of a01–a12: 0.479 without, 0.500 / 0.504 / 0.505 / 0.504 / 0.502 at
+1 / 2 / 4 / 8 / 100; the whole body 0.464); the queries of subjects 6–10, not used to choose,
+0.518 → 0.550 (whole 0.503)."""
+_SHOULDER_RELATIVE_PARTS = frozenset({"arms", "left-arm", "right-arm"})
+
 PARTS: dict[str, tuple[frozenset[int], bool]] = {
     "whole": (frozenset(range(skeleton.N_JOINTS)), True),
     "upper": (_TORSO | _LEFT_ARM | _RIGHT_ARM, False),
@@ -120,16 +141,30 @@ class Body:
         One weight per joint of :data:`motion.skeleton.JOINTS`, in [0, 1].
     root_velocity : float
         The weight of the root's velocity, in [0, 1].
+    shoulder_relative : float
+        The arm joints (elbow, wrist, hand) are also compared relative to their side's
+        shoulder, position and velocity, with this many times their joint weight (0: not).
+        What an arm does about its shoulder is the gesture; where the shoulder is (the torso's
+        lean and twist, the subject's build) is not (:meth:`relative_rows`).
     """
 
     name: str
     joints: tuple[float, ...]
     root_velocity: float
+    shoulder_relative: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.shoulder_relative) and self.shoulder_relative >= 0.0):
+            raise BodyWeightError(f"shoulder_relative {self.shoulder_relative!r}: at least 0")
 
     @property
     def is_whole(self) -> bool:
         """Every weight 1: the ordinary whole-body ranking (bit for bit)."""
-        return self.root_velocity == 1.0 and all(w == 1.0 for w in self.joints)
+        return (
+            self.root_velocity == 1.0
+            and self.shoulder_relative == 0.0
+            and all(w == 1.0 for w in self.joints)
+        )
 
     def feature_weights(self, features: FrameFeatures) -> FloatArray:
         """One weight per feature of ``features`` (a joint's coordinates share its weight)."""
@@ -140,6 +175,36 @@ class Body:
         if features.joint_velocity_s > 0:
             parts.append(per_coordinate)
         return np.concatenate(parts)
+
+    def relative_rows(self, features: FrameFeatures) -> FloatArray | None:
+        """The shoulder-relative terms of the step cost as rows over the features, or None.
+
+        Each row r adds (r · (x − y))² to the squared distance between feature vectors x and
+        y: ``√(w_j s)`` times joint j's coordinate minus its shoulder's, for each axis, each arm
+        joint j of weight w_j > 0 and s = :attr:`shoulder_relative`, on the positions and (when
+        the features hold them) on the joint velocities.
+
+        Returns
+        -------
+        ndarray of shape (n_rows, features.n_features), or None without such terms
+        """
+        if self.shoulder_relative <= 0.0:
+            return None
+        offsets = [0]
+        if features.joint_velocity_s > 0:
+            offsets.append(60 + (3 if features.root_velocity else 0))
+        rows = []
+        for joint, shoulder in _ARM_SHOULDER.items():
+            gain = math.sqrt(self.joints[joint] * self.shoulder_relative)
+            if gain == 0.0:
+                continue
+            for offset in offsets:
+                for axis in range(3):
+                    row = np.zeros(features.n_features)
+                    row[offset + 3 * joint + axis] = gain
+                    row[offset + 3 * shoulder + axis] = -gain
+                    rows.append(row)
+        return np.array(rows) if rows else None
 
     def as_dict(self) -> dict[str, Any]:
         """What a response says of the part: its name and the joints it counts."""
@@ -157,6 +222,7 @@ def _named(name: str) -> Body:
         name=name,
         joints=tuple(1.0 if j in joints else 0.0 for j in range(skeleton.N_JOINTS)),
         root_velocity=1.0 if velocity else 0.0,
+        shoulder_relative=ARM_SHOULDER_RELATIVE if name in _SHOULDER_RELATIVE_PARTS else 0.0,
     )
 
 

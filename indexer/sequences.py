@@ -177,11 +177,21 @@ class SequenceEncoder(Estimator):
             frames = resample(self.features.weights(motion), motion.fps, self.target_fps)
         n = motion.n_frames
         n_frames = n if n < 2 else max(2, round((n - 1) / motion.fps * self.target_fps) + 1)
-        return BodySteps.of(body.feature_weights(self.features), frames, self.components_, n_frames)
+        features = self.features
+        return BodySteps.of(
+            body.feature_weights(features),
+            frames,
+            self.components_,
+            n_frames,
+            rows=body.relative_rows(features),
+        )
 
     def body_root(self, body: Body) -> FloatArray:
         """The keyframe transform of the first stage for ``body`` (:func:`body_metric`)."""
-        return body_metric(body.feature_weights(self.features), self.components_)
+        features = self.features
+        return body_metric(
+            body.feature_weights(features), self.components_, body.relative_rows(features)
+        )
 
     def _weighted_projection(self, centred: FloatArray, weights: FloatArray) -> FloatArray:
         """argmin_c ||W^½ (x − Cᵀc)|| per frame, for (n, d) frames and weights; (n, k) codes.

@@ -136,15 +136,31 @@ class BodySteps(_ExtendedSteps):
         frame_weights: FloatArray | None,
         components: FloatArray,
         n_frames: int,
+        rows: FloatArray | None = None,
     ) -> BodySteps:
         """From the part's feature weights (n_features,), the query's reliability per frame
-        (n_frames, n_features; None: all measured) and the components (k, n_features)."""
+        (n_frames, n_features; None: all measured) and the components (k, n_features).
+
+        ``rows`` (r, n_features), optional: more terms (r · (a − b))² of the cost, linear
+        combinations of the features (:meth:`indexer.body.Body.relative_rows`: a joint's
+        coordinate minus its reference's); each weighs the query's reliability of the features
+        it adds (its positive coefficients), not of those it subtracts: an inferred shoulder
+        still places the arm's measured hand.
+        """
         part = np.flatnonzero(body_weights > 0)
         v = np.broadcast_to(body_weights[part], (n_frames, part.size))
         if frame_weights is not None:
             v = v * frame_weights[:, part]
+        basis = components[:, part]
+        if rows is not None:
+            basis = np.concatenate([basis, components @ rows.T], axis=1)
+            extra = np.ones((n_frames, rows.shape[0]))
+            if frame_weights is not None:
+                for r, row in enumerate(rows):
+                    extra[:, r] = frame_weights[:, row > 0].min(axis=1)
+            v = np.concatenate([v, extra], axis=1)
         return cls(
-            basis=np.ascontiguousarray(components[:, part], dtype=np.float64),
+            basis=np.ascontiguousarray(basis, dtype=np.float64),
             weights=np.ascontiguousarray(v, dtype=np.float64),
         )
 
@@ -154,13 +170,19 @@ class BodySteps(_ExtendedSteps):
         return np.ascontiguousarray(np.concatenate([zeros, self.weights], axis=1))
 
 
-def body_metric(body_weights: FloatArray, components: FloatArray) -> FloatArray:
-    """S (k, k) with ‖(a − b) S‖² = Σ_d w_d ((Cᵀ(a − b))_d)² for codes a, b (row vectors).
+def body_metric(
+    body_weights: FloatArray, components: FloatArray, rows: FloatArray | None = None
+) -> FloatArray:
+    """S (k, k) with ‖(a − b) S‖² = Σ_d w_d ((Cᵀ(a − b))_d)² for codes a, b (row vectors),
+    plus Σ_r (r · Cᵀ(a − b))² over ``rows`` (r, n_features) when given.
 
-    The square root of C diag(w) Cᵀ: the first stage compares embeddings (codes sampled at
-    keyframes) on the part only by multiplying each keyframe's codes by S.
+    The square root of C diag(w) Cᵀ (+ C Rᵀ R Cᵀ): the first stage compares embeddings (codes
+    sampled at keyframes) on the part only by multiplying each keyframe's codes by S.
     """
     metric = (components * body_weights[None, :]) @ components.T
+    if rows is not None:
+        projected = components @ rows.T
+        metric = metric + projected @ projected.T
     values, vectors = np.linalg.eigh(metric)
     root: FloatArray = (vectors * np.sqrt(np.clip(values, 0.0, None))[None, :]) @ vectors.T
     return root

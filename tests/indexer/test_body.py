@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from indexer.body import (
+    ARM_SHOULDER_RELATIVE,
     BODY_NAMES,
     WHOLE,
     BodyMethodError,
@@ -92,6 +93,46 @@ def test_feature_weights_follow_the_features() -> None:
     assert w.shape == (63,) and w[-3:].sum() == 0 and w.sum() == 18
     w = parse_body("legs").feature_weights(FrameFeatures(joint_velocity_s=0.1))
     assert w.shape == (123,) and w[60:63].tolist() == [1, 1, 1] and w[63:].sum() == 24
+
+
+def test_arms_are_also_compared_about_their_shoulders() -> None:
+    """The named arm parts add each arm joint relative to its shoulder (position, velocity)."""
+    arms = parse_body("arms")
+    assert arms.shoulder_relative == ARM_SHOULDER_RELATIVE and not arms.is_whole
+    features = FrameFeatures(joint_velocity_s=0.3)
+    rows = arms.relative_rows(features)
+    assert rows is not None and rows.shape == (36, 123)  # 6 joints, 3 axes, positions + velocities
+    hand, shoulder = skeleton.INDEX["HandRight"], skeleton.INDEX["ShoulderRight"]
+    x = np.zeros(123)
+    x[3 * hand], x[3 * shoulder] = 5.0, 2.0  # the hand 3 cm beyond its shoulder along x
+    x[63 + 3 * hand] = 1.0
+    gain = np.sqrt(ARM_SHOULDER_RELATIVE)
+    # the hand 3 beyond its shoulder, the elbow and wrist (at 0) 2 before it, the hand's speed
+    got = sorted(np.round(rows @ x / gain, 9)[np.abs(rows @ x) > 0])
+    assert got == [-2.0, -2.0, 1.0, 3.0]
+    # the whole torso moved: nothing changes about the shoulders
+    torso = np.tile(np.array([1.0, -2.0, 0.5]), 41)[:123]
+    assert np.allclose(rows @ torso, 0.0)
+    right = parse_body("right-arm").relative_rows(FrameFeatures())
+    assert right is not None and right.shape == (9, 63) and right[:, 3 * shoulder].sum() < 0
+    for plain in ("whole", "upper", "legs", "HandRight=1"):
+        assert parse_body(plain).relative_rows(features) is None
+    with pytest.raises(BodyWeightError, match="shoulder_relative"):
+        dataclasses.replace(arms, shoulder_relative=-1.0)
+
+
+def test_the_first_stage_metric_counts_the_shoulder_terms(library: tuple) -> None:
+    """‖(a − b) S‖² = Σ_d w_d ((Cᵀ(a − b))_d)² + Σ_r (r · Cᵀ(a − b))² for codes a, b."""
+    _, _, _, model = library
+    enc = model.sequences
+    arms = parse_body("arms")
+    w, rows = arms.feature_weights(enc.features), arms.relative_rows(enc.features)
+    assert rows is not None
+    a, b = np.random.default_rng(0).normal(size=(2, enc.n_components))
+    x = (a - b) @ enc.components_
+    expected = float(np.sum(w * x**2) + np.sum((rows @ x) ** 2))
+    got = float(np.sum(((a - b) @ enc.body_root(arms)) ** 2))
+    assert got == pytest.approx(expected, rel=1e-9)
 
 
 # --- ranking -------------------------------------------------------------------------------

@@ -52,15 +52,16 @@ def _arm_map(report: dict[str, Any]) -> float:
 
 
 def test_msr_arms_beat_the_whole_body_on_the_arm_actions(shared_data: Path) -> None:
-    """Cross-subject, the mean AP of a01–a12 queries over the whole library. Measured 0.456
-    whole, 0.499 arms (+0.043, the target +0.03); since issue 13's centred stance lifted the
-    whole body, 0.483 whole and 0.498 arms (+0.015): the target is no longer met and the
-    margin is asserted where it is (docs/retrieval.md, "Partial-body search")."""
+    """Cross-subject, the mean AP of a01–a12 queries over the whole library: the target,
+    arms ≥ whole + 0.03. Issue 13's centred stance lifted the whole body (0.456 → 0.483) and
+    not the arms (0.499 → 0.498); comparing the arm joints about their shoulders too
+    (:attr:`indexer.body.Body.shoulder_relative`, chosen on the queries of subjects 1–5)
+    measured 0.526 arms (+0.044; subjects 1–5 +0.041, 6–10 +0.047)."""
     whole = _msr(shared_data)
     arms = _msr(shared_data, "--body", "arms")
     assert whole["body"] == "whole" and arms["body"] == "arms"
     assert arms["n_clips"] == whole["n_clips"] == 566
-    assert _arm_map(arms) >= _arm_map(whole) + 0.01, (_arm_map(arms), _arm_map(whole))
+    assert _arm_map(arms) >= _arm_map(whole) + 0.03, (_arm_map(arms), _arm_map(whole))
 
 
 def _with_right_arm(arm: NormalisedMotion, rest: NormalisedMotion) -> NormalisedMotion:
