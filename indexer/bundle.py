@@ -430,7 +430,14 @@ def _write_kept(target: Path, row_bytes: int, sources: Sequence[_Rows]) -> FileE
     does not pull it into the process's resident set.
     """
     out = _HashingWriter(target)
-    buf = memoryview(bytearray(_CHUNK))
+    # Sized to what is copied: zeroing a 64 MiB buffer per array cost most of a small commit.
+    total = sum(
+        int(source.offsets[stop] - source.offsets[start]) * row_bytes
+        for source in sources
+        if source.path is not None
+        for start, stop in _runs(source.keep)
+    )
+    buf = memoryview(bytearray(max(1, min(_CHUNK, total))))
     for source in sources:
         if source.path is None:
             continue
