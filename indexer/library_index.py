@@ -3,14 +3,21 @@
 A bundle (``indexer.bundle``) holds per clip: the first-stage embedding (FAISS), the banded-DTW
 sequence, the STPM descriptor and the bag of codes (extras); the learned models live in its
 ``model/`` folder. Adding clips reuses the models, so the dictionary is never relearned.
+
+Adding is two steps: :func:`encode_files` reads and encodes clips without any lock (the costly
+part, so several processes can do it at once), :func:`add_encoded` commits them under the
+bundle's lock (short). :func:`build_index` can learn the models on a seeded sample of the clips
+(``learn_on``); :func:`create_bundle` writes such models into a bundle with no clips, for
+``index-add`` jobs to fill (``mocap index build --jobs``, :mod:`worker.jobs.sharded_build`).
 """
 
 from __future__ import annotations
 
 import csv
 import hashlib
+import json
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,7 +27,7 @@ from numpy.typing import NDArray
 
 from indexer.band_dtw import SequenceStore
 from indexer.body import Body, parse_body
-from indexer.bundle import BundleWriter, IndexBundle, hash_file
+from indexer.bundle import MANIFEST, MODEL_DIR, BundleWriter, IndexBundle, hash_file
 from indexer.catalog import ClipFilter, ClipRecord
 from indexer.encoder import PyramidEncoder
 from indexer.engine import BodyQuery, ClipCode, RankingParams, RetrievalModel, check_body_method
@@ -54,10 +61,22 @@ class Loaded:
 
 @dataclass
 class BuildReport:
+    """What a build or an add did.
+
+    ``stages`` holds the seconds of each stage that ran: ``learn`` (reading the learning sample
+    and fitting the models), ``encode`` (reading and encoding the clips, no lock; with
+    ``encode_cpu``, its CPU time, when encoded by :func:`encode_files`) and ``commit``
+    (writing them into the bundle, under its lock, waiting for it included).
+    """
+
     added: list[int] = field(default_factory=list)
     duplicates: list[tuple[str, int]] = field(default_factory=list)
     skipped: list[tuple[str, str]] = field(default_factory=list)
     seconds: float = 0.0
+    stages: dict[str, float] = field(default_factory=dict)
+
+    def add_time(self, stage: str, seconds: float) -> None:
+        self.stages[stage] = self.stages.get(stage, 0.0) + seconds
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -65,6 +84,7 @@ class BuildReport:
             "duplicates": [{"file": f, "existing_id": i} for f, i in self.duplicates],
             "skipped": [{"file": f, "reason": r} for f, r in self.skipped],
             "seconds": round(self.seconds, 2),
+            "stages_s": {k: round(v, 3) for k, v in self.stages.items()},
         }
 
 
@@ -155,44 +175,192 @@ def _load_all(paths: Sequence[Path], report: BuildReport, progress: bool) -> lis
     return loaded
 
 
-def _add(
-    writer: BundleWriter,
+@dataclass(frozen=True)
+class Encoded:
+    """One clip read and encoded with a bundle's models: everything its commit writes."""
+
+    path: Path
+    content_hash: str
+    skeleton: str
+    fps: float
+    frames: int
+    code: ClipCode
+
+
+@dataclass
+class EncodedBatch:
+    """Clips encoded without the bundle's lock, for :func:`add_encoded` to commit.
+
+    Attributes
+    ----------
+    files : list of Path
+        The files tried, in order (to encode them again if the bundle's models changed).
+    clips : list of Encoded
+    unreadable, too_short : list of (str, str)
+        ``(file, reason)`` of the files that could not be read and of the clips too short to
+        encode; the report lists the first before the second, as :func:`add_to_index` did.
+    models : str
+        :func:`model_fingerprint` of the models used ("" when unknown: not checked).
+    seconds, cpu_seconds : float
+        Wall and process CPU time of the reading and encoding (the CPU time is what a busy
+        shared machine does not inflate).
+    """
+
+    files: list[Path] = field(default_factory=list)
+    clips: list[Encoded] = field(default_factory=list)
+    unreadable: list[tuple[str, str]] = field(default_factory=list)
+    too_short: list[tuple[str, str]] = field(default_factory=list)
+    models: str = ""
+    seconds: float = 0.0
+    cpu_seconds: float = 0.0
+
+
+def encode_loaded(model: RetrievalModel, clip: Loaded) -> Encoded:
+    """Encode one read clip; :class:`TooShortError` when it is too short for the models."""
+    return Encoded(
+        path=clip.path,
+        content_hash=clip.content_hash,
+        skeleton=clip.skeleton,
+        fps=clip.fps,
+        frames=clip.frames,
+        code=model.encode(clip.motion),
+    )
+
+
+def encode_files(
+    paths: Sequence[Path],
     model: RetrievalModel,
-    clips: Sequence[Loaded],
-    labels: dict[Path, str],
+    *,
+    models: str = "",
+    progress: bool = False,
+    each: Callable[[int], object] | None = None,
+) -> EncodedBatch:
+    """Read and encode clips, one at a time (only the codes are kept); takes no lock.
+
+    ``each(n)`` is called after the n-th file (an ``index-add`` job checks for cancellation
+    and reports progress there). Domain errors of one file skip it; others propagate.
+    """
+    start, cpu = time.perf_counter(), time.process_time()
+    batch = EncodedBatch(files=list(paths), models=models)
+    for n, path in enumerate(progress_bar(batch.files, "encoding", enabled=progress), 1):
+        try:
+            loaded = load_clip(path)
+        except MotionError as exc:
+            batch.unreadable.append((str(path), str(exc)))
+        else:
+            try:
+                batch.clips.append(encode_loaded(model, loaded))
+            except TooShortError as exc:
+                batch.too_short.append((str(path), str(exc)))
+        if each is not None:
+            each(n)
+    batch.seconds = time.perf_counter() - start
+    batch.cpu_seconds = time.process_time() - cpu
+    return batch
+
+
+def _commit_one(
+    writer: BundleWriter,
+    clip: Encoded,
+    labels: Mapping[Path, str],
     tags: Sequence[str],
     report: BuildReport,
-    progress: bool,
 ) -> None:
-    for clip in progress_bar(clips, "encoding", enabled=progress):
-        try:
-            code = model.encode(clip.motion)
-        except TooShortError as exc:
-            report.skipped.append((str(clip.path), str(exc)))
-            continue
-        extras: dict[str, Sequence[Any]] = {}
-        if code.descriptor is not None and code.bag is not None:
-            extras = {
-                "stpm": (code.descriptor.keys, code.descriptor.values),
-                "bag": (code.bag.astype(np.float32),),
-            }
-        try:
-            new_id = writer.add(
-                source_path=str(clip.path),
-                content_hash=clip.content_hash,
-                skeleton=clip.skeleton,
-                fps=clip.fps,
-                frames=clip.frames,
-                vector=code.embedding,
-                label=labels.get(clip.path.resolve()),
-                tags=list(tags),
-                sequence=code.sequence,
-                extras=extras,
-            )
-        except DuplicateClipError as exc:
-            report.duplicates.append((str(clip.path), exc.existing_id))
-            continue
-        report.added.append(new_id)
+    code = clip.code
+    extras: dict[str, Sequence[Any]] = {}
+    if code.descriptor is not None and code.bag is not None:
+        extras = {
+            "stpm": (code.descriptor.keys, code.descriptor.values),
+            "bag": (code.bag.astype(np.float32),),
+        }
+    try:
+        new_id = writer.add(
+            source_path=str(clip.path),
+            content_hash=clip.content_hash,
+            skeleton=clip.skeleton,
+            fps=clip.fps,
+            frames=clip.frames,
+            vector=code.embedding,
+            label=labels.get(clip.path.resolve()),
+            tags=list(tags),
+            sequence=code.sequence,
+            extras=extras,
+        )
+    except DuplicateClipError as exc:
+        report.duplicates.append((str(clip.path), exc.existing_id))
+        return
+    report.added.append(new_id)
+
+
+def commit_encoded(
+    writer: BundleWriter,
+    batch: EncodedBatch,
+    labels: Mapping[Path, str],
+    tags: Sequence[str],
+    report: BuildReport,
+) -> None:
+    """Add a batch's clips to an open writer; skipped files and duplicates go to ``report``."""
+    report.skipped.extend(batch.unreadable)
+    report.skipped.extend(batch.too_short)
+    for clip in batch.clips:
+        _commit_one(writer, clip, labels, tags, report)
+
+
+def model_fingerprint(manifest: Mapping[str, Any]) -> str:
+    """A digest of a bundle's model files (from its manifest's checksums): equal digests, the
+    same models, the same encodings."""
+    files = manifest.get("files", {})
+    entries = sorted(
+        f"{name} {entry['sha256']}"
+        for name, entry in files.items()
+        if name.startswith(f"{MODEL_DIR}/")
+    )
+    return hashlib.sha256("\n".join(entries).encode()).hexdigest()
+
+
+def load_models(index_dir: Path) -> tuple[RetrievalModel, str]:
+    """A bundle's models and their :func:`model_fingerprint`."""
+    with IndexBundle.open(index_dir) as bundle:
+        return _load_model(bundle), model_fingerprint(bundle.manifest)
+
+
+def add_encoded(
+    index_dir: Path,
+    batch: EncodedBatch,
+    *,
+    labels: Mapping[Path, str] | None = None,
+    tags: Sequence[str] = (),
+    lock_timeout: float = 10.0,
+) -> BuildReport:
+    """Commit an encoded batch to the bundle: one atomic update, under the bundle's lock.
+
+    Concurrent commits are serialised by the lock and each builds on the version the last one
+    left, so none is lost. If the bundle's models are no longer those the batch was encoded
+    with (it was rebuilt meanwhile), its files are encoded again with the new ones, under the
+    lock, so a bundle never mixes encodings.
+
+    Raises
+    ------
+    BundleLockedError
+        Another writer held the lock for longer than ``lock_timeout`` seconds.
+    """
+    report = BuildReport()
+    report.add_time("encode", batch.seconds)
+    report.add_time("encode_cpu", batch.cpu_seconds)
+    start = time.perf_counter()
+    encoded_again = 0.0
+    with IndexBundle.update(index_dir, lock_timeout=lock_timeout) as writer:
+        # Under the lock the bundle at index_dir is the version the writer builds on.
+        current = model_fingerprint(json.loads((Path(index_dir) / MANIFEST).read_bytes()))
+        if batch.models and batch.models != current:
+            model, current = load_models(index_dir)
+            batch = encode_files(batch.files, model, models=current)
+            encoded_again = batch.seconds
+            report.add_time("encode", encoded_again)
+            report.add_time("encode_cpu", batch.cpu_seconds)
+        commit_encoded(writer, batch, labels or {}, tags, report)
+    report.add_time("commit", time.perf_counter() - start - encoded_again)
+    return report
 
 
 def method_manifest(model: RetrievalModel, params: RankingParams) -> dict[str, Any]:
@@ -206,6 +374,106 @@ def method_manifest(model: RetrievalModel, params: RankingParams) -> dict[str, A
     }
 
 
+@dataclass
+class LearnedModels:
+    """The models fitted by :func:`learn_models`, with what reading the sample found.
+
+    Attributes
+    ----------
+    model : RetrievalModel
+    clips : dict of Path to Loaded
+        The clips read to learn on (encoded from memory afterwards, not read twice).
+    unreadable : set of Path
+        Files met while sampling that could not be read (already in the report).
+    """
+
+    model: RetrievalModel
+    clips: dict[Path, Loaded]
+    unreadable: set[Path]
+
+
+def learn_models(
+    files: Sequence[Path],
+    report: BuildReport,
+    *,
+    learn_on: int | None = None,
+    seed: int = 0,
+    sequences: SequenceEncoder | None = None,
+    pyramid: PyramidEncoder | None = None,
+    progress: bool = True,
+) -> LearnedModels:
+    """Fit the models on every readable clip of ``files``, or on ``learn_on`` of them.
+
+    The sample: the files taken in a random order drawn from ``seed`` until ``learn_on`` were
+    read, then fitted on in the order of ``files`` (so one seed, one sample, one model).
+    Unreadable files met go to ``report.skipped``.
+
+    Raises
+    ------
+    MotionError
+        No file could be read.
+    ValueError
+        ``learn_on`` is below 1.
+    """
+    start = time.perf_counter()
+    skipped_before = len(report.skipped)
+    if learn_on is not None and learn_on < 1:
+        raise ValueError(f"learn_on must be at least 1, got {learn_on}")
+    if learn_on is None or learn_on >= len(files):
+        clips = _load_all(files, report, progress)
+    else:
+        order = np.random.default_rng(seed).permutation(len(files))
+        chosen: list[tuple[int, Loaded]] = []
+        bar = progress_bar(range(learn_on), "reading the sample", enabled=progress)
+        for i in order:
+            try:
+                chosen.append((int(i), load_clip(files[i])))
+            except MotionError as exc:
+                report.skipped.append((str(files[i]), str(exc)))
+                continue
+            bar.update(1)
+            if len(chosen) == learn_on:
+                break
+        bar.close()
+        clips = [clip for _, clip in sorted(chosen, key=lambda pair: pair[0])]
+    if not clips:
+        raise MotionError("no readable motion file among the sources")
+    model = RetrievalModel.fit(
+        [c.motion for c in clips],
+        sequences=sequences or SequenceEncoder(),
+        pyramid=pyramid or PyramidEncoder(progress=progress),
+    )
+    report.add_time("learn", time.perf_counter() - start)
+    unreadable = {Path(f) for f, _ in report.skipped[skipped_before:]}
+    return LearnedModels(model=model, clips={c.path: c for c in clips}, unreadable=unreadable)
+
+
+def _new_bundle(index_dir: Path, model: RetrievalModel, params: RankingParams) -> BundleWriter:
+    writer = IndexBundle.create(
+        index_dir,
+        method=method_manifest(model, params),
+        metric="l2",
+        dim=model.sequences.embedding_dim,
+    )
+    try:
+        model.sequences.save(writer.model_dir / _SEQUENCES_FILE)
+        if model.pyramid is not None:
+            model.pyramid.save(writer.model_dir / _PYRAMID_FILE)
+    except BaseException:
+        writer.abort()
+        raise
+    return writer
+
+
+def create_bundle(
+    index_dir: Path, model: RetrievalModel, params: RankingParams | None = None
+) -> None:
+    """Write a new bundle at ``index_dir`` (atomic swap) with these models and no clips, for
+    :func:`add_to_index` or ``index-add`` jobs to fill."""
+    with _new_bundle(index_dir, model, params or RankingParams()):
+        pass
+
+
 def build_index(
     sources: Sequence[Path],
     index_dir: Path,
@@ -216,31 +484,59 @@ def build_index(
     pyramid: PyramidEncoder | None = None,
     params: RankingParams | None = None,
     progress: bool = True,
+    learn_on: int | None = None,
+    seed: int = 0,
 ) -> BuildReport:
-    """Learn the models over the clips of ``sources`` and write a new bundle at ``index_dir``."""
+    """Learn the models over the clips of ``sources`` and write a new bundle at ``index_dir``.
+
+    ``learn_on``: learn them on that many clips drawn with ``seed`` (:func:`learn_models`)
+    instead of on all; every clip is encoded and added either way, in the order of the files.
+    """
     start = time.perf_counter()
     report = BuildReport()
-    clips = _load_all(motion_files(sources), report, progress)
-    if not clips:
-        raise MotionError("no readable motion file among the sources")
-    model = RetrievalModel.fit(
-        [c.motion for c in clips],
-        sequences=sequences or SequenceEncoder(),
-        pyramid=pyramid or PyramidEncoder(progress=progress),
+    files = motion_files(sources)
+    learned = learn_models(
+        files,
+        report,
+        learn_on=learn_on,
+        seed=seed,
+        sequences=sequences,
+        pyramid=pyramid,
+        progress=progress,
     )
-    params = params or RankingParams()
-    with IndexBundle.create(
-        index_dir,
-        method=method_manifest(model, params),
-        metric="l2",
-        dim=model.sequences.embedding_dim,
-    ) as writer:
-        model.sequences.save(writer.model_dir / _SEQUENCES_FILE)
-        if model.pyramid is not None:
-            model.pyramid.save(writer.model_dir / _PYRAMID_FILE)
-        _add(writer, model, clips, labels or {}, tags, report, progress)
+    model, labels = learned.model, labels or {}
+    written = time.perf_counter()
+    encoding = 0.0
+    with _new_bundle(index_dir, model, params or RankingParams()) as writer:
+        for path in progress_bar(files, "encoding", enabled=progress):
+            if path in learned.unreadable:
+                continue
+            t0 = time.perf_counter()
+            # Popped: the sample's motions are not kept once encoded.
+            encoded = _read_and_encode(model, path, learned.clips.pop(path, None), report)
+            encoding += time.perf_counter() - t0
+            if encoded is not None:
+                _commit_one(writer, encoded, labels, tags, report)
+    report.add_time("encode", encoding)
+    report.add_time("commit", time.perf_counter() - written - encoding)
     report.seconds = time.perf_counter() - start
     return report
+
+
+def _read_and_encode(
+    model: RetrievalModel, path: Path, clip: Loaded | None, report: BuildReport
+) -> Encoded | None:
+    """``path`` encoded (``clip``: already read); None when it is skipped (reported)."""
+    try:
+        loaded = clip if clip is not None else load_clip(path)
+    except MotionError as exc:
+        report.skipped.append((str(path), str(exc)))
+        return None
+    try:
+        return encode_loaded(model, loaded)
+    except TooShortError as exc:
+        report.skipped.append((str(path), str(exc)))
+        return None
 
 
 def _load_model(bundle: IndexBundle) -> RetrievalModel:
@@ -260,15 +556,17 @@ def add_to_index(
     labels: dict[Path, str] | None = None,
     tags: Sequence[str] = (),
     progress: bool = True,
+    lock_timeout: float = 10.0,
 ) -> BuildReport:
-    """Add clips with the bundle's own models (no relearning)."""
+    """Add clips with the bundle's own models (no relearning).
+
+    The clips are read and encoded without the bundle's lock (:func:`encode_files`); only the
+    commit takes it (:func:`add_encoded`), so adders in several processes encode at once.
+    """
     start = time.perf_counter()
-    report = BuildReport()
-    with IndexBundle.open(index_dir) as bundle:
-        model = _load_model(bundle)
-    clips = _load_all(motion_files(paths), report, progress)
-    with IndexBundle.update(index_dir) as writer:
-        _add(writer, model, clips, labels or {}, tags, report, progress)
+    model, models = load_models(index_dir)
+    batch = encode_files(motion_files(paths), model, models=models, progress=progress)
+    report = add_encoded(index_dir, batch, labels=labels, tags=tags, lock_timeout=lock_timeout)
     report.seconds = time.perf_counter() - start
     return report
 
@@ -279,6 +577,9 @@ def remove_from_index(ids: Sequence[int], index_dir: Path) -> int:
         writer.remove(list(ids))
     return len(ids)
 
+
+PYRAMID_METHODS = frozenset({"stpm", "stpm+band-dtw", "bag-of-codes"})
+"""The methods that read a query's STPM descriptor or bag of codes."""
 
 _PART_CACHE = 4
 """Body parts whose first-stage library embeddings a :class:`LibraryIndex` keeps."""
@@ -319,9 +620,12 @@ class LibraryIndex:
     def __len__(self) -> int:
         return len(self.bundle)
 
-    def encode(self, motion: NormalisedMotion) -> ClipCode:
+    def encode(self, motion: NormalisedMotion, *, pyramid: bool = True) -> ClipCode:
+        """The query's codes; ``pyramid=False`` skips the STPM descriptor and the bag of codes
+        (sparse coding of every frame), which only the pyramid methods read."""
+        model = self.model if pyramid else RetrievalModel(self.model.sequences, None)
         try:
-            return self.model.encode(motion)
+            return model.encode(motion)
         except TooShortError as exc:
             raise QueryTooShortError(str(exc)) from exc
 
@@ -333,8 +637,14 @@ class LibraryIndex:
         return self._store
 
     def _dtw(
-        self, code: ClipCode, ids: NDArray[np.int64], part: BodyQuery | None = None
+        self,
+        code: ClipCode,
+        ids: NDArray[np.int64],
+        part: BodyQuery | None = None,
+        keep: int = 0,
     ) -> NDArray[np.float64]:
+        """The re-ranking's distances to ``ids`` (best guesses first); with ``keep``, only the
+        ``keep`` smallest are exact (early abandoning, :meth:`RankingParams.rerank`)."""
         rows = np.searchsorted(self.bundle.ids, ids).astype(np.int64)
         store = self._sequence_store()
         return self.params.rerank(
@@ -344,6 +654,7 @@ class LibraryIndex:
             self.model.sequences.target_fps,
             reliability=code.reliability,
             part=part.steps if part is not None else None,
+            keep=keep,
         )
 
     def _part_candidates(
@@ -423,7 +734,7 @@ class LibraryIndex:
                 self, motion, k=k, method=method, filters=filters, exclude=exclude, body=chosen
             )
         t0 = time.perf_counter()
-        code = self.encode(motion)
+        code = self.encode(motion, pyramid=method in PYRAMID_METHODS)
         part = None
         if not chosen.is_whole:
             part = BodyQuery.of(self.model.sequences, motion, chosen)
@@ -475,7 +786,7 @@ class LibraryIndex:
                 if method != "band-dtw"
                 else cand_ids
             )
-            reranked = self._dtw(code, top, part)
+            reranked = self._dtw(code, top, part, keep=k)  # exact top k, the rest abandoned
             order = np.argsort(reranked, kind="stable")[:k]
             final_ids, scores = top[order], reranked[order]
         t3 = time.perf_counter()

@@ -58,6 +58,16 @@ def query(
     exhaustive_up_to: Annotated[
         int, typer.Option(min=0, help="Also rank by DTW against every clip up to this N")
     ] = 100_000,
+    reference_candidates: Annotated[
+        int, typer.Option(min=1, max=100_000, help="Candidates of the flat reference pipeline")
+    ] = 1000,
+    candidate_sweep: Annotated[
+        str, typer.Option(help="Candidate counts also ranked, comma-separated ('' for none)")
+    ] = "100,200,400,1000",
+    keep_grown: Annotated[
+        Path | None,
+        typer.Option(help="Grow into this folder and keep it; reuse it if it holds this growth"),
+    ] = None,
     as_json: JsonOnlyOption = True,
 ) -> None:
     """Flat and IVF first stage on the same N-clip library: p50/p99, recall@20, memory, build."""
@@ -69,15 +79,81 @@ def query(
     if grow not in ("motion", "sequence"):
         err_console.print(f"[red]--grow {grow!r}: choose motion or sequence[/red]")
         raise typer.Exit(2)
+    try:
+        sweep = tuple(int(c) for c in candidate_sweep.split(",") if c.strip())
+    except ValueError:
+        err_console.print(f"[red]--candidate-sweep {candidate_sweep!r}: e.g. 100,200[/red]")
+        raise typer.Exit(2) from None
     policy = dataclasses.replace(DEFAULT_POLICY, nlist=nlist, nprobe=nprobe)
     result = bench_query(
         index,
         n_clips=clips,
         n_queries=queries,
         candidates=candidates,
+        reference_candidates=reference_candidates,
+        candidate_sweep=sweep,
         grow="sequence" if grow == "sequence" else "motion",
         policy=policy,
         exhaustive_up_to=exhaustive_up_to,
+        keep_grown=keep_grown,
+    )
+    sys.stdout.write(json.dumps(result, indent=2 if as_json else None) + "\n")
+
+
+@bench_app.command("subsequence")
+def subsequence(
+    index: Annotated[Path, typer.Option("--index", help="An index bundle of long takes to grow")],
+    queries: Annotated[
+        list[Path], typer.Argument(help="Query files, or folders of them", exists=True)
+    ],
+    hours: Annotated[float, typer.Option(min=0.01, max=1000, help="Hours of motion")] = 10.0,
+    n_queries: Annotated[int, typer.Option("--queries", min=1, help="Queries timed")] = 20,
+    query_s: Annotated[float, typer.Option(min=0.5, max=60, help="Seconds of each query")] = 3.0,
+    regions: Annotated[
+        int | None, typer.Option(min=1, help="First-stage windows (default: the searcher's)")
+    ] = None,
+    margin: Annotated[
+        float | None, typer.Option(min=0.0, max=10.0, help="Window neighbourhood (× stretch)")
+    ] = None,
+    exact_up_to_frames: Annotated[
+        int | None, typer.Option(min=0, help="Scan libraries up to this many frames whole")
+    ] = None,
+    exhaustive: Annotated[
+        bool, typer.Option(help="Also scan every stretch: the recall reference")
+    ] = True,
+    seed: Annotated[int, typer.Option(min=0)] = 0,
+    as_json: JsonOnlyOption = True,
+) -> None:
+    """A 3-s query inside hours of grown takes: p50/p99, recall@20 against the exhaustive
+    scan, memory, build time (docs/retrieval.md, "Subsequence search")."""
+    import dataclasses
+
+    from indexer.subsequence import SubsequenceParams
+    from indexer.subsequence_bench import bench_subsequence
+
+    files = sorted(
+        f for q in queries for f in (q.rglob("*") if q.is_dir() else [q]) if f.is_file()
+        and f.suffix.lower() in (".bvh", ".jsonl", ".trc")
+    )  # fmt: skip
+    if not files:
+        err_console.print("[red]no .bvh, .jsonl or .trc query files[/red]")
+        raise typer.Exit(2)
+    params = SubsequenceParams()
+    if regions is not None:
+        params = dataclasses.replace(params, regions=regions)
+    if margin is not None:
+        params = dataclasses.replace(params, region_margin=margin)
+    if exact_up_to_frames is not None:
+        params = dataclasses.replace(params, exact_up_to_frames=exact_up_to_frames)
+    result = bench_subsequence(
+        index,
+        files,
+        hours=hours,
+        n_queries=n_queries,
+        query_s=query_s,
+        seed=seed,
+        params=params,
+        exhaustive=exhaustive,
     )
     sys.stdout.write(json.dumps(result, indent=2 if as_json else None) + "\n")
 
@@ -141,4 +217,53 @@ def read(
     from motion.bench_read import bench_read
 
     result = bench_read(files or (), n_sample=sample, repeats=repeats)
+    sys.stdout.write(json.dumps(result, indent=2 if as_json else None) + "\n")
+
+
+@bench_app.command("index-build")
+def index_build(
+    sources: Annotated[
+        list[Path] | None,
+        typer.Argument(
+            help="Motion files or folders (default: generated Bandai-Namco-sized clips)",
+            exists=True,
+        ),
+    ] = None,
+    workers: Annotated[
+        str, typer.Option(help="Worker process counts, comma-separated, e.g. 1,2")
+    ] = "1,2",
+    clips: Annotated[int, typer.Option(min=2, max=100_000, help="Generated clips")] = 400,
+    learn_on: Annotated[
+        int, typer.Option(min=1, help="Clips the models are learned on (not timed)")
+    ] = 64,
+    shards: Annotated[
+        int | None,
+        typer.Option(min=1, max=10_000, help="index-add jobs a run (default: 2 per worker)"),
+    ] = None,
+    repeats: Annotated[int, typer.Option(min=1, max=50, help="Runs; medians are reported")] = 3,
+    seed: Annotated[int, typer.Option(min=0)] = 0,
+    as_json: JsonOnlyOption = True,
+) -> None:
+    """Index encoding after model learning: clips/s in this process (baseline), then by 1, 2, …
+    `mocap worker` processes through index-add jobs; per-process rate and speed-up."""
+    from worker.jobs.bench_index_build import bench_index_build
+
+    try:
+        counts = sorted({int(part) for part in workers.split(",") if part.strip()})
+    except ValueError:
+        counts = []
+    if not counts or min(counts) < 1 or max(counts) > 16:
+        raise typer.BadParameter(
+            f"{workers!r}: worker counts from 1 to 16, comma-separated", param_hint="--workers"
+        )
+    result = bench_index_build(
+        sources or (),
+        workers=counts,
+        clips=clips,
+        learn_on=learn_on,
+        shards=shards,
+        repeats=repeats,
+        seed=seed,
+        say=lambda text: err_console.print(f"[dim]{text}[/dim]"),
+    )
     sys.stdout.write(json.dumps(result, indent=2 if as_json else None) + "\n")

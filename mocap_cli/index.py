@@ -19,6 +19,7 @@ from mocap_cli.common import (
     MotionSourcesArgument,
     SkeletonOption,
     console,
+    err_console,
 )
 
 BodyOption = Annotated[
@@ -84,6 +85,59 @@ def _not_motion(others: list[Path], verbose: bool) -> dict[str, Any]:
     return {"not_motion": [str(p) for p in others]} if verbose else {}
 
 
+LearnOnOption = Annotated[
+    int | None,
+    typer.Option(
+        "--learn-on",
+        min=1,
+        help="Learn the models on this many clips drawn at random (--seed) instead of all; "
+        "every clip is encoded either way",
+    ),
+]
+SeedOption = Annotated[int, typer.Option("--seed", min=0, help="Seed of the --learn-on sample")]
+JobsOption = Annotated[
+    bool,
+    typer.Option(
+        "--jobs",
+        help="Encode the clips in index-add jobs that `mocap worker` processes run (the MOCAP_* "
+        "settings of `mocap worker`: SQLite by default, Dramatiq with MOCAP_BROKER_URL); "
+        "without --workers, --index must be the workers' MOCAP_INDEX_DIR",
+    ),
+]
+ShardsOption = Annotated[
+    int | None,
+    typer.Option(
+        "--shards",
+        min=1,
+        max=100_000,
+        help="With --jobs: index-add jobs (default: 1 per 100 clips)",
+    ),
+]
+ChunkSizeOption = Annotated[
+    int | None,
+    typer.Option(
+        "--chunk-size",
+        min=1,
+        max=1000,
+        help="With --jobs: clips per bundle commit in a job (default: the whole shard)",
+    ),
+]
+WorkersOption = Annotated[
+    int,
+    typer.Option(
+        "--workers",
+        min=0,
+        max=64,
+        help="With --jobs: start this many local worker processes for the build (0: the "
+        "`mocap worker` processes already running on the jobs database do the work)",
+    ),
+]
+JobsTimeoutOption = Annotated[
+    float | None,
+    typer.Option("--timeout", min=1.0, help="With --jobs: stop waiting after this many seconds"),
+]
+
+
 @index_app.command("build")
 def build(
     sources: MotionSourcesArgument,
@@ -101,8 +155,19 @@ def build(
         ),
     ] = None,
     subsequence: RecordWindowsOption = False,
+    learn_on: LearnOnOption = None,
+    seed: SeedOption = 0,
+    jobs: JobsOption = False,
+    shards: ShardsOption = None,
+    chunk_size: ChunkSizeOption = None,
+    workers: WorkersOption = 0,
+    timeout: JobsTimeoutOption = None,
 ) -> None:
-    """Learn the models over the clips and write a new bundle (swapped in atomically)."""
+    """Learn the models over the clips and write a new bundle (swapped in atomically).
+
+    With --jobs the models are learned here, written into the new bundle, and the clips are
+    encoded by index-add jobs (docs/retrieval.md, "Building large indexes").
+    """
     from indexer.library_index import build_index
     from indexer.overrides import BUILD_PARAMS, build_models, parse_overrides
 
@@ -110,18 +175,107 @@ def build(
         sequences, pyramid, ranking = build_models(parse_overrides(param or [], BUILD_PARAMS))
     except ValueError as exc:
         raise typer.BadParameter(str(exc), param_hint="--param") from exc
+    if not jobs:
+        for name, value in (
+            ("--shards", shards),
+            ("--chunk-size", chunk_size),
+            ("--timeout", timeout),
+        ):
+            if value is not None:
+                raise typer.BadParameter("needs --jobs", param_hint=name)
+        if workers:
+            raise typer.BadParameter("needs --jobs", param_hint="--workers")
     files, others = _sources(sources)
-    report = build_index(
+    label_map = _labels(labels, label_column)
+    if jobs:
+        result = _build_with_jobs(
+            files,
+            index,
+            labels=label_map,
+            tags=tag or [],
+            models=(sequences, pyramid, ranking),
+            learn_on=learn_on,
+            seed=seed,
+            shards=shards,
+            chunk_size=chunk_size,
+            workers=workers,
+            timeout=timeout,
+        )
+    else:
+        result = build_index(
+            files,
+            index,
+            labels=label_map,
+            tags=tag or [],
+            sequences=sequences,
+            pyramid=pyramid,
+            params=ranking,
+            learn_on=learn_on,
+            seed=seed,
+        ).as_dict()
+    windows = _record_windows(index) if subsequence else {}
+    _print({"index": str(index), **result, **windows, **_not_motion(others, verbose)})
+    failed = result.get("jobs", {}).get("failed", [])
+    if failed:
+        err_console.print(f"[red]{len(failed)} index-add jobs did not succeed[/red]")
+        raise typer.Exit(1)
+
+
+def _build_with_jobs(
+    files: list[Path],
+    index: Path,
+    *,
+    labels: dict[Path, str],
+    tags: list[str],
+    models: tuple[Any, Any, Any],
+    learn_on: int | None,
+    seed: int,
+    shards: int | None,
+    chunk_size: int | None,
+    workers: int,
+    timeout: float | None,
+) -> dict[str, Any]:
+    from mocap_common.settings import load_settings
+    from worker.jobs.sharded_build import JobsPlan, build_with_jobs, split_shards
+
+    settings = load_settings()
+    if workers and settings.jobs.broker_url:
+        raise typer.BadParameter(
+            "local workers poll the database; with MOCAP_BROKER_URL set, start "
+            "`mocap worker` processes instead",
+            param_hint="--workers",
+        )
+    if not workers and index.resolve() != settings.index_dir.resolve():
+        raise typer.BadParameter(
+            f"the workers add to MOCAP_INDEX_DIR ({settings.index_dir}), not {index}: set "
+            f"MOCAP_INDEX_DIR={index} for them and for this command, or pass --workers N",
+            param_hint="--index",
+        )
+    if shards is not None:
+        try:
+            split_shards(files, shards)
+        except ValueError as exc:
+            raise typer.BadParameter(str(exc), param_hint="--shards") from exc
+    sequences, pyramid, ranking = models
+    return build_with_jobs(
         files,
         index,
-        labels=_labels(labels, label_column),
-        tags=tag or [],
+        JobsPlan(
+            settings=settings,
+            shards=shards,
+            chunk_size=chunk_size,
+            local_workers=workers,
+            timeout_s=timeout,
+        ),
+        labels=labels,
+        tags=tags,
         sequences=sequences,
         pyramid=pyramid,
         params=ranking,
+        learn_on=learn_on,
+        seed=seed,
+        say=lambda text: err_console.print(f"[dim]{text}[/dim]"),
     )
-    windows = _record_windows(index) if subsequence else {}
-    _print({"index": str(index), **report.as_dict(), **windows, **_not_motion(others, verbose)})
 
 
 def _record_windows(index: Path) -> dict[str, Any]:

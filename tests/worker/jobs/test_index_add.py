@@ -55,7 +55,7 @@ def parameters(library: dict[str, Path]) -> dict[str, Any]:
 
 
 def comparable(report: dict[str, Any]) -> dict[str, Any]:
-    return {k: v for k, v in report.items() if k not in ("seconds", "index")}
+    return {k: v for k, v in report.items() if k not in ("seconds", "index", "stages_s")}
 
 
 def bundle_clips(index: Path) -> list[tuple[str, str | None, tuple[str, ...]]]:

@@ -2,18 +2,25 @@
 
 Parameters name the clips as absolute paths on the workers' disk (files or folders) and/or as
 paths relative to the data directory's ``uploads/`` folder (files the server received). The
-clips are added in chunks with :func:`indexer.library_index.add_to_index` (the bundle's own
-models, no relearning); each chunk is one atomic bundle commit. After a chunk commits, its
-report is saved in the job's checkpoint folder, so a re-run after a crash skips the chunks that
-are in; a chunk whose commit landed but whose checkpoint did not is recognised by the bundle
-(same content hash) and reported under ``duplicates``. The result is ``report.json``.
+clips are added in chunks with the bundle's own models (no relearning): a chunk is read and
+encoded without the bundle's lock (:func:`indexer.library_index.encode_files`, one BLAS
+thread), then committed under it (:func:`indexer.library_index.add_encoded`, one atomic
+update), so several workers' jobs on one bundle encode in parallel and their commits queue on
+the lock (each waits up to ``LOCK_TIMEOUT_S``). After a chunk commits, its report is saved in
+the job's checkpoint folder, so a re-run after a crash skips the chunks that are in; a chunk
+whose commit landed but whose checkpoint did not is recognised by the bundle (same content
+hash) and reported under ``duplicates``. The result is ``report.json``; its summary also has
+the seconds spent encoding and committing (``stages_s``), from which ``mocap index build
+--jobs`` and ``mocap bench index-build`` report clips/s per worker process.
 """
 
 from __future__ import annotations
 
 import json
+import time
+from collections.abc import Callable
 from pathlib import Path, PurePosixPath
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
@@ -22,7 +29,14 @@ from worker.jobs.errors import PermanentTaskError
 from worker.jobs.registry import REGISTRY
 from worker.jobs.tasks.uploads import EXAMPLE_FOLDER
 
+if TYPE_CHECKING:
+    from indexer.engine import RetrievalModel
+
 MAX_CLIPS = 10_000
+LOCK_TIMEOUT_S = 600.0
+"""How long a chunk's commit waits for the bundle's lock (other jobs' commits, a rebuild)."""
+PROGRESS_EVERY_S = 1.0
+"""Least interval between two progress reports while a chunk is encoded."""
 
 
 class IndexAddParameters(BaseModel):
@@ -123,7 +137,8 @@ def _resolve(
 def index_add(ctx: TaskContext, params: IndexAddParameters) -> dict[str, Any]:
     """Add clips to the index bundle (in chunks; re-runs skip committed chunks)."""
     from indexer.bundle import MANIFEST
-    from indexer.library_index import add_to_index
+    from indexer.library_index import add_encoded, encode_files, load_models
+    from mocap_common.threads import one_blas_thread
 
     if not (ctx.index_dir / MANIFEST).is_file():
         raise PermanentTaskError(f"no index bundle at {ctx.index_dir}")
@@ -134,16 +149,44 @@ def index_add(ctx: TaskContext, params: IndexAddParameters) -> dict[str, Any]:
     duplicates: list[dict[str, Any]] = []
     skipped: list[dict[str, str]] = list(missing)
     seconds = 0.0
+    stages: dict[str, float] = {}
+    models: tuple[RetrievalModel, str] | None = None  # loaded at the first chunk not yet in
+    last_report = time.monotonic()
+
+    def reporter(done_before: int) -> Callable[[int], None]:
+        """Called after each file of a chunk: stop if asked, report progress now and then."""
+
+        def each(n: int) -> None:
+            nonlocal last_report
+            ctx.check()
+            if time.monotonic() - last_report >= PROGRESS_EVERY_S:
+                last_report = time.monotonic()
+                done = done_before + n
+                ctx.progress(done / max(1, len(files)), f"{done} of {len(files)} clips encoded")
+
+        return each
+
     ctx.progress(0.0, f"0 of {len(files)} clips")
     for number, chunk in enumerate(chunks):
         mark = checkpoints / f"chunk-{number:05d}.json"
+        done_before = sum(len(c) for c in chunks[:number])
         if mark.is_file():
             report = json.loads(mark.read_text(encoding="utf-8"))
         else:
             ctx.check()
-            built = add_to_index(
-                chunk, ctx.index_dir, labels=labels, tags=params.tags, progress=False
-            )
+            start = time.perf_counter()
+            if models is None:
+                models = load_models(ctx.index_dir)
+            with one_blas_thread():
+                batch = encode_files(chunk, models[0], models=models[1], each=reporter(done_before))
+                built = add_encoded(
+                    ctx.index_dir,
+                    batch,
+                    labels=labels,
+                    tags=params.tags,
+                    lock_timeout=LOCK_TIMEOUT_S,
+                )
+            built.seconds = time.perf_counter() - start
             report = {**built.as_dict(), "added_ids": list(built.added)}
             tmp = mark.with_suffix(".tmp")
             tmp.write_text(json.dumps(report), encoding="utf-8")
@@ -152,7 +195,9 @@ def index_add(ctx: TaskContext, params: IndexAddParameters) -> dict[str, Any]:
         duplicates.extend(report["duplicates"])
         skipped.extend(report["skipped"])
         seconds += float(report["seconds"])
-        done = sum(len(c) for c in chunks[: number + 1])
+        for stage, value in report.get("stages_s", {}).items():
+            stages[stage] = stages.get(stage, 0.0) + float(value)
+        done = done_before + len(chunk)
         ctx.progress(done / max(1, len(files)), f"{done} of {len(files)} clips")
     summary = {
         "index": str(ctx.index_dir),
@@ -160,6 +205,7 @@ def index_add(ctx: TaskContext, params: IndexAddParameters) -> dict[str, Any]:
         "added": len(added),
         "duplicates": len(duplicates),
         "skipped": len(skipped),
+        "stages_s": {k: round(v, 3) for k, v in stages.items()},
     }
     full = {
         **summary,
