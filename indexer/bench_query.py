@@ -43,7 +43,8 @@ from numpy.typing import NDArray
 
 from indexer.ann import DEFAULT_POLICY, AnnPolicy
 from indexer.bundle import IndexBundle
-from indexer.library_index import Hit, LibraryIndex, load_clip, method_manifest
+from indexer.library_build import method_manifest
+from indexer.library_index import Hit, LibraryIndex, load_clip
 from mocap_common.progress import progress_bar
 from motion import skeleton
 from motion.normalise import NormalisedMotion

@@ -168,7 +168,7 @@ def build(
     With --jobs the models are learned here, written into the new bundle, and the clips are
     encoded by index-add jobs (docs/retrieval.md, "Building large indexes").
     """
-    from indexer.library_index import build_index
+    from indexer.library_build import build_index
     from indexer.overrides import BUILD_PARAMS, build_models, parse_overrides
 
     try:
@@ -295,7 +295,7 @@ def add(
     subsequence: RecordWindowsOption = False,
 ) -> None:
     """Add clips with the bundle's own models (the dictionary is not relearned)."""
-    from indexer.library_index import add_to_index
+    from indexer.library_build import add_to_index
 
     paths, others = _sources(files)
     report = add_to_index(paths, index, labels=_labels(labels, label_column), tags=tag or [])
@@ -309,7 +309,7 @@ def remove(
     index: IndexOption,
 ) -> None:
     """Remove clips by id."""
-    from indexer.library_index import remove_from_index
+    from indexer.library_build import remove_from_index
 
     removed = remove_from_index(ids, index)
     _print({"index": str(index), "removed": removed})

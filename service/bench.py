@@ -31,7 +31,8 @@ import httpx
 import numpy as np
 
 from indexer.bench_query import grow_bundle
-from indexer.library_index import LibraryIndex, build_index, load_clip, read_labels
+from indexer.library_build import build_index
+from indexer.library_index import LibraryIndex, load_clip, read_labels
 from mocap_common.settings import Settings
 from motion.pipeline import read_normalised
 from motion.sample_data import generate_library

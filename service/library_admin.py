@@ -15,7 +15,7 @@ from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from indexer.library_index import BuildReport, add_to_index, remove_from_index
+from indexer.library_build import BuildReport, add_to_index, remove_from_index
 from motion.errors import LimitExceededError, MotionError
 from motion.formats import MOTION_SUFFIXES, read_motion
 from motion.limits import ReadLimits

@@ -13,7 +13,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from indexer.library_index import LibraryIndex, build_index, load_clip, read_labels
+from indexer.library_build import build_index
+from indexer.library_index import LibraryIndex, load_clip, read_labels
 from motion import skeleton
 from motion.normalise import NormalisedMotion
 

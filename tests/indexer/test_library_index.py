@@ -11,13 +11,8 @@ import pytest
 from indexer.bundle import IndexBundle, hash_file
 from indexer.catalog import ClipFilter
 from indexer.errors import CorruptBundleError, QueryTooShortError
-from indexer.library_index import (
-    LibraryIndex,
-    add_to_index,
-    load_clip,
-    motion_hash,
-    remove_from_index,
-)
+from indexer.library_build import add_to_index, remove_from_index
+from indexer.library_index import LibraryIndex, load_clip, motion_hash
 from indexer.methods import METHODS
 from motion.formats.asf_amc import DEFAULT_FPS, write_asf_amc
 from motion.formats.bvh import write_bvh

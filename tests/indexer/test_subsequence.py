@@ -11,7 +11,8 @@ import pytest
 
 from indexer.band_dtw import SequenceStore, band_dtw, open_end_dtw, stretch_distances
 from indexer.errors import BundleError
-from indexer.library_index import LibraryIndex, add_to_index, load_clip
+from indexer.library_build import add_to_index
+from indexer.library_index import LibraryIndex, load_clip
 from indexer.sequences import SequenceEncoder
 from indexer.subsequence import (
     SIDECAR_JSON,

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from indexer.band_dtw import SequenceStore, band_dtw
-from indexer.library_index import LibraryIndex, build_index, read_labels
+from indexer.library_build import build_index
+from indexer.library_index import LibraryIndex, read_labels
 from indexer.sequences import SequenceEncoder
 from indexer.weighted_steps import QueryReliability
 from motion import skeleton

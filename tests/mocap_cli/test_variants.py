@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from indexer.library_index import build_index
+from indexer.library_build import build_index
 from motion.sample_data import generate_library
 from tests.mocap_cli.conftest import Mocap
 from worker.synthesis.sample_set import write_sample_set

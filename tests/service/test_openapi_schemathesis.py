@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from indexer.library_index import add_to_index
+from indexer.library_build import add_to_index
 from tests.support.servers import make_settings, serving, start_server, stop_server, wait_for_jobs
 from worker.synthesis.sample_set import write_sample_set
 

@@ -11,7 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from indexer.library_index import build_index, read_labels
+from indexer.library_build import build_index
+from indexer.library_index import read_labels
 from tests.support.paths import PROJECT_ROOT
 from tests.support.servers import LiveServer, make_settings, start_server, stop_server
 

@@ -10,7 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from indexer.library_index import build_index, read_labels
+from indexer.library_build import build_index
+from indexer.library_index import read_labels
 from motion.clip import BvhClip
 from motion.formats.bvh import write_bvh
 from motion.sample_data import generate_library

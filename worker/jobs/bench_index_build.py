@@ -3,7 +3,7 @@
 One run, the same clips and the same models throughout:
 
 1. The models are learned once on a seeded sample (``learn_on`` clips) and written into an
-   empty bundle (:func:`indexer.library_index.create_bundle`); learning is not timed further.
+   empty bundle (:func:`indexer.library_build.create_bundle`); learning is not timed further.
 2. **Baseline**: this process reads and encodes every clip (:func:`indexer.library_index.
    encode_files`, one BLAS thread, as an ``index-add`` job does), after one untimed clip.
 3. For each worker count *w*: a fresh SQLite jobs database and a copy of the empty bundle,
@@ -135,7 +135,7 @@ class _InProcess:
     """The baseline: this process encodes every clip (one BLAS thread, as a job does)."""
 
     def __init__(self, model: Any, files: Sequence[Path]) -> None:
-        from indexer.library_index import encode_files
+        from indexer.library_build import encode_files
         from mocap_common.threads import one_blas_thread
 
         self.model, self.files = model, files
@@ -145,7 +145,7 @@ class _InProcess:
             encode_files(files[:1], model)  # untimed: first-call costs (numba caches, imports)
 
     def run_once(self) -> None:
-        from indexer.library_index import encode_files
+        from indexer.library_build import encode_files
         from mocap_common.threads import one_blas_thread
 
         with one_blas_thread():
@@ -232,7 +232,7 @@ class _Pool:
         self.warmed = len(report.workers)
 
     def run_once(self) -> ShardedReport:
-        from indexer.library_index import create_bundle
+        from indexer.library_build import create_bundle
 
         create_bundle(self.index_dir, self.model)  # empty again, the same models
         jobs = submit_shards(engine=self.engine, shards=self.shards, labels={}, tags=[])
@@ -310,7 +310,7 @@ def bench_index_build(
         worker's commit overlaps the other's encoding; one each would queue the two commits
         at the end).
     """
-    from indexer.library_index import BuildReport, create_bundle, learn_models
+    from indexer.library_build import BuildReport, create_bundle, learn_models
     from motion.formats import split_motion_files
 
     load_before = os.getloadavg()

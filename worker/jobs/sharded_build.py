@@ -1,8 +1,8 @@
 """``mocap index build --jobs``: learn the models here, encode the clips in ``index-add`` jobs.
 
 1. The models are learned on a seeded sample of the clips
-   (:func:`indexer.library_index.learn_models`) and written into a new bundle with no clips
-   (:func:`indexer.library_index.create_bundle`, atomic swap).
+   (:func:`indexer.library_build.learn_models`) and written into a new bundle with no clips
+   (:func:`indexer.library_build.create_bundle`, atomic swap).
 2. The files are split into shards, one ``index-add`` job each, submitted with
    :func:`worker.jobs.store.submit_batch` (what ``POST /v1/jobs/index-add/batch`` calls) through
    the deployment's enqueuer (:func:`worker.jobs.runtime.start_jobs_runtime`, as ``mocap
@@ -345,7 +345,7 @@ def build_with_jobs(
     seconds (``learn`` here; ``encode`` and ``commit`` summed over the jobs), the jobs' wall
     time and what each worker process did.
     """
-    from indexer.library_index import BuildReport, create_bundle, learn_models
+    from indexer.library_build import BuildReport, create_bundle, learn_models
     from mocap_db import make_engine
     from mocap_db.migrations import upgrade_database
     from worker.jobs.local import start_local_worker

@@ -15,7 +15,8 @@ import httpx
 import pytest
 from typer.testing import CliRunner
 
-from indexer.library_index import add_to_index, build_index, read_labels
+from indexer.library_build import add_to_index, build_index
+from indexer.library_index import read_labels
 from mocap_cli.app import app as cli
 from motion.formats.bvh import read_bvh
 from motion.sample_data import generate_library

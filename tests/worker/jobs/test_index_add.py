@@ -22,7 +22,7 @@ from worker.jobs.registry import TaskRegistry
 
 @pytest.fixture(scope="module")
 def library(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    from indexer.library_index import build_index
+    from indexer.library_build import build_index
     from motion.sample_data import generate_library
 
     root = Path(tmp_path_factory.mktemp("index-add"))

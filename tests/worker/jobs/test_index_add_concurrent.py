@@ -21,7 +21,7 @@ from worker.jobs.sharded_build import merge_reports, wait_for_shards
 
 @pytest.fixture(scope="module")
 def library(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    from indexer.library_index import build_index
+    from indexer.library_build import build_index
     from motion.sample_data import generate_library
 
     root = Path(tmp_path_factory.mktemp("concurrent-add"))

@@ -3,8 +3,8 @@
 Parameters name the clips as absolute paths on the workers' disk (files or folders) and/or as
 paths relative to the data directory's ``uploads/`` folder (files the server received). The
 clips are added in chunks with the bundle's own models (no relearning): a chunk is read and
-encoded without the bundle's lock (:func:`indexer.library_index.encode_files`, one BLAS
-thread), then committed under it (:func:`indexer.library_index.add_encoded`, one atomic
+encoded without the bundle's lock (:func:`indexer.library_build.encode_files`, one BLAS
+thread), then committed under it (:func:`indexer.library_build.add_encoded`, one atomic
 update), so several workers' jobs on one bundle encode in parallel and their commits queue on
 the lock (each waits up to ``LOCK_TIMEOUT_S``). After a chunk commits, its report is saved in
 the job's checkpoint folder, so a re-run after a crash skips the chunks that are in; a chunk
@@ -137,7 +137,7 @@ def _resolve(
 def index_add(ctx: TaskContext, params: IndexAddParameters) -> dict[str, Any]:
     """Add clips to the index bundle (in chunks; re-runs skip committed chunks)."""
     from indexer.bundle import MANIFEST
-    from indexer.library_index import add_encoded, encode_files, load_models
+    from indexer.library_build import add_encoded, encode_files, load_models
     from mocap_common.threads import one_blas_thread
 
     if not (ctx.index_dir / MANIFEST).is_file():

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from indexer.bundle import IndexBundle
-from indexer.library_index import (
+from indexer.library_build import (
     BuildReport,
     add_encoded,
     add_to_index,
@@ -22,11 +22,10 @@ from indexer.library_index import (
     create_bundle,
     encode_files,
     learn_models,
-    load_clip,
     load_models,
     model_fingerprint,
-    motion_files,
 )
+from indexer.library_index import load_clip, motion_files
 from motion.formats.bvh import read_bvh, write_bvh
 from motion.sample_data import generate_library
 
