@@ -21,6 +21,15 @@ FORMAT_VERSION = 2
 version 1 bundles still load, with the linear clip-frame velocity they were built with."""
 SigmaUnit = Literal["frames", "seconds"]
 FloatArray = NDArray[np.float64]
+_FEATURE_PARAMS = (
+    "root_velocity",
+    "velocity_seconds",
+    "velocity_frame",
+    "velocity_smooth_s",
+    "velocity_cap_cm",
+    "velocity_saturation_cm_s",
+)
+"""The encoder's parameters that are :class:`FrameFeatures` fields (a test checks the list)."""
 
 
 class PyramidEncoder(Estimator):
@@ -94,7 +103,9 @@ class PyramidEncoder(Estimator):
 
     @property
     def features(self) -> FrameFeatures:
-        return FrameFeatures.from_params(self.get_params())
+        # Read the fields directly: get_params() inspects the constructor's signature on every
+        # call (≈ 50 µs, twice an encoded clip).
+        return FrameFeatures.from_params({n: getattr(self, n) for n in _FEATURE_PARAMS})
 
     @property
     def n_columns(self) -> int:

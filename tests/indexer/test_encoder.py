@@ -71,3 +71,15 @@ def test_a_version_1_bundle_keeps_the_linear_velocity(motions: list, tmp_path: P
     again = PyramidEncoder.load(path)
     assert again.velocity_frame == "clip" and again.velocity_cap_cm is None
     np.testing.assert_array_equal(again.bag_of_codes(motions[0]), encoder.bag_of_codes(motions[0]))
+
+
+def test_the_features_are_read_from_every_feature_parameter() -> None:
+    import dataclasses
+
+    from indexer.encoder import _FEATURE_PARAMS
+    from indexer.features import FrameFeatures
+
+    fields = {f.name for f in dataclasses.fields(FrameFeatures)}
+    assert set(_FEATURE_PARAMS) == fields & set(PyramidEncoder().get_params())
+    encoder = PyramidEncoder(velocity_cap_cm=12.0, root_velocity=False)
+    assert encoder.features == FrameFeatures.from_params(encoder.get_params())
