@@ -89,6 +89,10 @@ class EvalSettings:
     body: str = "whole"
     """The part of the body queries are matched on (:mod:`indexer.body`); the baselines
     always compare whole bodies."""
+    learn_on: int | None = None
+    """Fit the models on this many clips drawn with ``learn_seed`` (as ``mocap index build
+    --learn-on N --seed S``), then encode and query every clip; None: fit on all."""
+    learn_seed: int = 0
 
     @property
     def features(self) -> FrameFeatures:
@@ -98,6 +102,18 @@ class EvalSettings:
     @property
     def needs_pyramid(self) -> bool:
         return self.baselines or "stpm" in self.method or self.method == "bag-of-codes"
+
+
+def learning_sample(n_clips: int, learn_on: int | None, seed: int) -> list[int]:
+    """The clips the models are fitted on: all, or ``learn_on`` of them in a random order drawn
+    from ``seed`` (the rule of :func:`indexer.library_build.learn_models` when every clip reads),
+    returned in the library's order."""
+    if learn_on is not None and learn_on < 1:
+        raise ValueError(f"learn_on must be at least 1, got {learn_on}")
+    if learn_on is None or learn_on >= n_clips:
+        return list(range(n_clips))
+    order = np.random.default_rng(seed).permutation(n_clips)
+    return sorted(int(i) for i in order[:learn_on])
 
 
 def _summary(report: RetrievalReport) -> dict[str, Any]:
@@ -177,7 +193,10 @@ def run_retrieval_eval(
         if settings.needs_pyramid
         else None
     )
-    model = RetrievalModel.fit(library.motions, sequences=sequences, pyramid=pyramid)
+    fitted_on = learning_sample(len(library.motions), settings.learn_on, settings.learn_seed)
+    model = RetrievalModel.fit(
+        [library.motions[i] for i in fitted_on], sequences=sequences, pyramid=pyramid
+    )
     bar = progress_bar(library.motions, "encoding", enabled=progress)
     codes = [model.encode(m) for m in bar]
     train_s = time.perf_counter() - start
@@ -221,6 +240,7 @@ def run_retrieval_eval(
         "chance_map": report.chance_map,
         "per_class_ap": report.as_dict()["per_class_ap"],
         "train_s": round(train_s, 2),
+        "learned_on_clips": len(fitted_on),
         "settings": asdict(settings),
     }
     reports: dict[str, RetrievalReport] = {settings.method: report}

@@ -107,6 +107,16 @@ def retrieval(
         ),
     ] = None,
     body: BodyOption = "whole",
+    learn_on: Annotated[
+        int | None,
+        typer.Option(
+            "--learn-on",
+            min=1,
+            help="Learn the models on this many clips drawn at random (--seed) instead of "
+            "all, as `mocap index build --learn-on`; every clip is encoded and queried",
+        ),
+    ] = None,
+    seed: Annotated[int, typer.Option("--seed", min=0, help="Seed of the --learn-on sample")] = 0,
 ) -> None:
     """Leave-one-out retrieval over a labelled library, with baselines, as JSON."""
     from indexer.body import parse_body
@@ -136,6 +146,8 @@ def retrieval(
         baselines=baselines,
         weigh_reliability=weigh_reliability,
         body=body,
+        learn_on=learn_on,
+        learn_seed=seed,
     )
     if not parse_body(body).is_whole:  # a bad part fails before the library is read
         check_body_method(method)

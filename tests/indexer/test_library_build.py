@@ -26,6 +26,7 @@ from indexer.library_build import (
     model_fingerprint,
 )
 from indexer.library_index import load_clip, motion_files
+from indexer.retrieval_eval import learning_sample
 from motion.formats.bvh import read_bvh, write_bvh
 from motion.sample_data import generate_library
 
@@ -169,6 +170,12 @@ def test_learning_on_a_sample_is_seeded(built: tuple[Path, Path]) -> None:
     assert chosen[0] == chosen[1] != chosen[2]
     with pytest.raises(ValueError, match="learn_on"):
         learn_models(files, BuildReport(), learn_on=0, progress=False)
+    # `mocap eval retrieval --learn-on` draws the same sample of a readable library
+    evaluated = [files[i] for i in learning_sample(len(files), 5, 3)]
+    assert sorted(evaluated) == chosen[0]
+    assert learning_sample(len(files), None, 3) == learning_sample(len(files), 99, 3)
+    with pytest.raises(ValueError, match="learn_on"):
+        learning_sample(len(files), 0, 3)
 
 
 def test_a_sample_skips_unreadable_files_and_still_learns_on_n(extra: Path) -> None:

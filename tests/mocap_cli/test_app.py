@@ -198,6 +198,13 @@ def test_index_build_and_eval_take_model_parameters(
     result = mocap("eval", "retrieval", library, "--no-baselines", "--json", *args)
     assert result.returncode == 0, result.stderr
     assert 0.0 < json.loads(result.stdout)["map"] <= 1.0
+    sampled = mocap("eval", "retrieval", library, "--no-baselines", "--json", "--learn-on", "6")
+    assert sampled.returncode == 0, sampled.stderr
+    report = json.loads(sampled.stdout)
+    assert report["learned_on_clips"] == 6 and report["n_clips"] > 6
+    assert 0.0 < report["map"] <= 1.0
+    refused = mocap("eval", "retrieval", library, "--learn-on", "0")
+    assert refused.returncode == 2 and "--learn-on" in refused.stderr
 
 
 @pytest.mark.parametrize(
