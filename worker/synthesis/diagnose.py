@@ -27,7 +27,7 @@ from mocap_common.threads import one_blas_thread
 from motion import skeleton
 from motion.errors import MotionError
 from motion.formats.bvh import read_bvh
-from worker.synthesis.evaluation import DTW_FPS, dtw_sequence
+from worker.synthesis.evaluation import DTW_FPS, _pca_spreads, dtw_sequence
 from worker.synthesis.model import MotionSynthesisModel
 from worker.synthesis.realism import WINDOW_S
 
@@ -105,6 +105,27 @@ def spectrum(seqs: Sequence[FloatArray], column: int) -> FloatArray:
     return mean
 
 
+def amplitude_by_part(
+    takes: Sequence[FloatArray], seqs: Sequence[FloatArray], parts: int = 10
+) -> list[list[float]]:
+    """Per sequence, the spread of the first principal component of the pose (the 60 joint
+    coordinates, fitted on all the takes' frames) within each of ``parts`` equal parts of it
+    after its first second, over the takes' mean spread (each take after its first second):
+    the evaluation's ``pca1_std_ratio`` part by part. Shape (len(seqs), parts)."""
+    from sklearn.decomposition import PCA
+
+    skip = round(DTW_FPS)
+    pca = PCA(n_components=1).fit(np.concatenate([t[:, :60] for t in takes]))
+    ref = float(np.mean([pca.transform(t[skip:, :60])[:, 0].std() for t in takes]))
+    out = []
+    for q in seqs:
+        z = pca.transform(q[skip:, :60])[:, 0]
+        if z.size < 2 * parts:
+            raise ValueError(f"a sequence of {q.shape[0]} frames is too short for {parts} parts")
+        out.append([float(z[idx].std()) / ref for idx in np.array_split(np.arange(z.size), parts)])
+    return out
+
+
 SPECTRA = ("HipLeft.y", "Spine.x", "KneeLeft.y", "HandLeft.x")
 """Coordinates whose spectra are reported: the pelvis's roll (a hip's height relative to the
 pelvis centre), the trunk's sway, a knee, a hand."""
@@ -116,8 +137,11 @@ def diagnose(
     *,
     variants: int = 20,
     seed: int = 0,
+    long_factor: float = 0.0,
+    long_variants: int = 3,
 ) -> dict[str, Any]:
-    """The report described in the module docstring, for BVH takes and a fitted model."""
+    """The report described in the module docstring, for BVH takes and a fitted model
+    (``long_factor`` > 0: also the amplitude per tenth of ``long_variants`` long variants)."""
     n_frames = max(8, round(float(np.mean([c.n_frames for c in takes]))))
     seq_takes = [dtw_sequence(c) for c in takes]
     sampled: dict[str, list[FloatArray]] = {}
@@ -138,10 +162,25 @@ def diagnose(
             "takes": [round(float(p), 2) for p in spectrum(seq_takes, col)],
             **{k: [round(float(p), 2) for p in spectrum(v, col)] for k, v in sampled.items()},
         }
+    amplitude: dict[str, Any] = {
+        k: round(float(np.mean(_pca_spreads(seq_takes, v))), 3) for k, v in sampled.items()
+    }
+    if long_factor > 0:
+        rng = np.random.default_rng(seed)
+        n_long = max(8, round(long_factor * n_frames))
+        seqs = [dtw_sequence(model.sample(n_long, rng)) for _ in range(long_variants)]
+        parts = np.asarray(amplitude_by_part(seq_takes, seqs))
+        amplitude["long"] = {
+            "factor": long_factor,
+            "variants": long_variants,
+            "by_tenth": [round(float(a), 3) for a in parts.mean(0)],
+            "per_variant": [[round(float(a), 3) for a in row] for row in parts],
+        }
     return {
         "variants": variants,
         "seed": seed,
         "frames": n_frames,
+        "amplitude": amplitude,
         "telling_features": telling_features(seq_takes, sampled["cleaned"]),
         "velocity_spread_over_takes": {
             coord: {k: round(float(r[names.index(coord)]), 3) for k, r in ratio.items()}
@@ -157,6 +196,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--model", type=Path, required=True, help="a model trained on them")
     parser.add_argument("--variants", type=int, default=20, choices=range(2, 201), metavar="N")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--long-factor", type=float, default=0.0, help="also long variants of K × the takes"
+    )
+    parser.add_argument("--long-variants", type=int, default=3, choices=range(1, 51), metavar="N")
     args = parser.parse_args(argv)
     try:
         takes = [read_bvh(p) for p in args.clips]
@@ -165,7 +208,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     with one_blas_thread():
-        report = diagnose(takes, model, variants=args.variants, seed=args.seed)
+        report = diagnose(
+            takes,
+            model,
+            variants=args.variants,
+            seed=args.seed,
+            long_factor=args.long_factor,
+            long_variants=args.long_variants,
+        )
     print(json.dumps(report))
     return 0
 

@@ -451,6 +451,11 @@ def _run_synthesis_eval(
         "acceptance": {
             "speed_range_cm_s": list(model.speed_range_),
             "margin": model.accept_margin,
+            # the takes' smallest and largest pose amplitude, cm (None: a bundle without them)
+            "amplitude_range_cm": (
+                list(model.amplitude_range_) if model.amplitude_range_ is not None else None
+            ),
+            "amplitude_margin": model.accept_amplitude_margin,
             "max_retries": model.accept_retries,
             "rejected_draws": rejected,
             "unaccepted_variants": unaccepted,

@@ -34,7 +34,8 @@ speed over the whole variant within the range of the clips' mean speeds widened 
 ``accept_pace_margin`` (3 %); a variant
 outside it is discarded and drawn again from the same generator, at most ``accept_retries``
 times (then the draw closest to the range is kept). It catches the "damped gait" variants whose
-pace decays towards a walk (see docs/synthesis.md).
+pace decays towards a walk (see docs/synthesis.md). With ``accept_amplitude_margin`` ≥ 0 (default
+off) a whole variant also needs the takes' pose amplitude (``amplitude_range_``), less the margin.
 """
 
 from __future__ import annotations
@@ -57,7 +58,7 @@ from mocap_common.model_io import load_bundle, save_bundle
 from mocap_common.threads import one_blas_thread
 from motion.clip import BvhClip, FloatArray
 from worker.synthesis.errors import ModelFileError
-from worker.synthesis.footcontact import clean_foot_contacts
+from worker.synthesis.footcontact import clean_foot_contacts, world_transforms
 from worker.synthesis.representation import (
     FrameData,
     IntArray,
@@ -221,6 +222,28 @@ def _jerk(clip: BvhClip, cm_per_unit: float) -> float:
     _, wp = global_transforms(clip)
     d3 = np.diff(wp * cm_per_unit, n=3, axis=0) * clip.fps**3
     return float(np.linalg.norm(d3, axis=-1).mean())
+
+
+AMPLITUDE_SETTLE_S = 1.0
+"""The first second of a variant (and of a take) is left out of its amplitude, as in the
+evaluation's ``pca1_std_ratio`` (the first frames come from their own conditionals)."""
+
+
+AMPLITUDE_WEIGHT = 0.1
+"""An amplitude short by a share x adds this · x times the slowest take's pace (cm/s) to the
+acceptance test's violation (:meth:`MotionSynthesisModel.acceptance_violation`)."""
+
+
+def _pose_coordinates(motion: Motion, s: Structure) -> FloatArray:
+    """Every joint of the pelvis's subtree relative to the pelvis (cm, Y up) in the heading frame
+    of the motion's first frame: the pose as the evaluation's ``pca1_std_ratio`` reads it.
+    Shape (T, 3 · joints)."""
+    _, wp = world_transforms(motion, s)
+    # a motion rebuilt from frame vectors starts at heading 0 (MotionSynthesisModel.
+    # motion_from_frames), so its world axes are that heading frame
+    rel = wp[:, s.subtree] - wp[:, s.pelvis : s.pelvis + 1]
+    out: FloatArray = rel.reshape(motion.n_frames, -1)
+    return out
 
 
 @numba.njit(cache=True)
@@ -467,6 +490,14 @@ class MotionSynthesisModel(Estimator):
         The acceptance test also requires the variant's mean root speed within the range of the
         training clips' mean speeds (``pace_range_``) widened by this share on either side
         (negative: no pace check). 0.03 leaves 2 % of the issue's ±5 % to the foot clean-up.
+    accept_amplitude_margin : float
+        The acceptance test also requires the variant's amplitude, the spread of the first
+        principal component of its pose (every joint relative to the pelvis, fitted on the
+        training frames; the first second left out, as the evaluation's ``pca1_std_ratio``
+        does), at least the smallest of the training clips' own widened down by this share
+        (negative: no amplitude check; default off). Without it run_normal variants'
+        ``pca1_std_ratio`` spans 0.75–1.02 per variant, with 0.05 0.87–1.09 (docs/synthesis.md,
+        issue 16, fourth session).
     accept_backtrack : int
         A long variant (drawn piece by piece) whose piece fails every draw is drawn again from
         the piece before it, at most this many times per variant (0: the closest draw is kept
@@ -550,6 +581,7 @@ class MotionSynthesisModel(Estimator):
         accept_margin: float = 0.1,
         accept_retries: int = 5,
         accept_pace_margin: float = 0.03,
+        accept_amplitude_margin: float = -1.0,
         accept_backtrack: int = 0,
         noise_frames: float = 2.0,
         foot_pace_s: float = 1.0,
@@ -567,6 +599,7 @@ class MotionSynthesisModel(Estimator):
         self.smoothness_candidates = smoothness_candidates
         self.calibration_variants = calibration_variants
         self.accept_pace_margin = accept_pace_margin
+        self.accept_amplitude_margin = accept_amplitude_margin
         self.accept_backtrack = accept_backtrack
         self.foot_ik_smooth_frames = foot_ik_smooth_frames
         self.foot_ik = foot_ik
@@ -719,12 +752,45 @@ class MotionSynthesisModel(Estimator):
             np.linalg.norm(f[1:, rp0 + 4 : rp0 + 6], axis=1).mean() / s.frame_time for f in frames
         ]
         self.pace_range_ = (float(min(pace)), float(max(pace)))
+        self._fit_amplitude(frames)
         speeds = np.concatenate([self.window_speeds(f) for f in frames])
         self.speed_range_ = (float(speeds.min()), float(speeds.max()))
         self._pack()
         self._calibrate_smoothness(list(clips))
         self.train_seconds_ = time.perf_counter() - began
         return self
+
+    def _fit_amplitude(self, frames: list[FloatArray]) -> None:
+        """The pose's first principal component over the training frames (``amplitude_axis_``,
+        ``amplitude_mean_``) and the smallest and largest spread of it over a training clip
+        after its first second (``amplitude_range_``)."""
+        poses = [_pose_coordinates(self.motion_from_frames(f), self.structure_) for f in frames]
+        allp = np.concatenate(poses)
+        self.amplitude_mean_ = allp.mean(0)
+        _, _, vt = np.linalg.svd(allp - self.amplitude_mean_, full_matrices=False)
+        self.amplitude_axis_ = vt[0]
+        spreads = [self._amplitude(p, settle=True) for p in poses]
+        self.amplitude_range_: tuple[float, float] | None = (
+            float(min(spreads)),
+            float(max(spreads)),
+        )
+
+    def _amplitude(self, pose: FloatArray, *, settle: bool) -> float:
+        """The spread (cm) of the training pose's first principal component over pose
+        coordinates (:func:`_pose_coordinates`), after the first second with ``settle`` (when
+        at least a second is left)."""
+        skip = round(AMPLITUDE_SETTLE_S / self.structure_.frame_time) if settle else 0
+        if pose.shape[0] - skip < max(2, skip):
+            skip = 0
+        z = (pose[skip:] - self.amplitude_mean_) @ self.amplitude_axis_
+        return float(z.std())
+
+    def frames_amplitude(self, frames: FloatArray, *, settle: bool = True) -> float:
+        """The amplitude of sampled frame vectors (T, width): the spread (cm) of the takes'
+        first principal pose component, as ``amplitude_range_`` holds it for the takes."""
+        return self._amplitude(
+            _pose_coordinates(self.motion_from_frames(frames), self.structure_), settle=settle
+        )
 
     def set_params(self, **params: Any) -> MotionSynthesisModel:
         """:meth:`sklearn.base.BaseEstimator.set_params`; on a fitted model, setting
@@ -1056,9 +1122,14 @@ class MotionSynthesisModel(Estimator):
         begin = np.unique(np.append(begin, speed.size - w))  # the last second too
         return np.asarray((csum[begin + w] - csum[begin]) / w)
 
-    def acceptance_violation(self, frames: FloatArray) -> float:
+    def acceptance_violation(self, frames: FloatArray, *, amplitude: bool = True) -> float:
         """How far (cm/s) the window speeds of sampled frame vectors fall outside the training
-        range widened by ``accept_margin``; 0 means accepted."""
+        range widened by ``accept_margin``, or their pace outside ``pace_range_`` widened by
+        ``accept_pace_margin``; 0 means accepted. With ``amplitude`` (the frames are a whole
+        variant) and ``accept_amplitude_margin`` ≥ 0, an amplitude (:meth:`frames_amplitude`)
+        short of the takes' smallest widened down by the margin, by a share x, fails too and
+        adds :data:`AMPLITUDE_WEIGHT` · x times the slowest take's pace (so that of the draws
+        that all fail, the one kept is the nearest in pace first)."""
         lo, hi = self.speed_range_
         lo, hi = lo * (1.0 - self.accept_margin), hi * (1.0 + self.accept_margin)
         w = self.window_speeds(frames)
@@ -1073,6 +1144,12 @@ class MotionSynthesisModel(Estimator):
                 p_hi * (1.0 + self.accept_pace_margin),
             )
             violation = max(violation, p_lo - pace, pace - p_hi)
+        amplitude_range = getattr(self, "amplitude_range_", None)
+        if amplitude and self.accept_amplitude_margin >= 0 and amplitude_range is not None:
+            floor = amplitude_range[0] * (1.0 - self.accept_amplitude_margin)
+            short = (floor - self.frames_amplitude(frames)) / floor
+            if short > 0:
+                violation += AMPLITUDE_WEIGHT * short * self.pace_range_[0]
         return float(violation)
 
     def _smoothed(self, frames: FloatArray) -> FloatArray:
@@ -1356,7 +1433,10 @@ class MotionSynthesisModel(Estimator):
             self._run_loop(frames, motion, xi, betas, a, b)
             if self.accept_retries <= 0:
                 return True, 0
-            violation = self.acceptance_violation(self._smoothed(frames[max(0, a - 1) : b]))
+            piece = self._smoothed(frames[max(0, a - 1) : b])
+            # not the amplitude: a piece continues the variant's state (measured: checking it
+            # per piece moved no long variant's amplitude and cost the pace, docs)
+            violation = self.acceptance_violation(piece, amplitude=False)
             if violation < best_violation:
                 best_violation = violation
                 kept, kept_raw = frames[a:b].copy(), raw[a:b].copy()
@@ -1419,12 +1499,24 @@ class MotionSynthesisModel(Estimator):
             heading_band=list(self.heading_band_),
             speed_range=list(self.speed_range_),
             pace_range=list(self.pace_range_),
+            amplitude=self._amplitude_meta(),
             smoothness=[self.noise_frames_, self.smooth_frames_],
             phase_tempo=self.phase_tempo_.tolist(),
             phase_start=self.phase_start_.tolist(),
             n_training_frames=self.n_training_frames_,
         )
         return save_bundle(path, fmt=MODEL_FORMAT, version=MODEL_VERSION, meta=meta, arrays=arrays)
+
+    def _amplitude_meta(self) -> dict[str, Any] | None:
+        """The amplitude statistics for the bundle (None for a model loaded without them)."""
+        amplitude_range = getattr(self, "amplitude_range_", None)
+        if amplitude_range is None:
+            return None
+        return {
+            "axis": self.amplitude_axis_.tolist(),
+            "mean": self.amplitude_mean_.tolist(),
+            "range": list(amplitude_range),
+        }
 
     @classmethod
     def load(cls, path: str | Path) -> MotionSynthesisModel:
@@ -1465,6 +1557,13 @@ class MotionSynthesisModel(Estimator):
             model.speed_range_ = (float(lo), float(hi))
             p_lo, p_hi = meta["pace_range"]
             model.pace_range_ = (float(p_lo), float(p_hi))
+            amplitude = meta.get("amplitude")  # bundles before it: no amplitude check
+            model.amplitude_range_ = None
+            if amplitude is not None:
+                model.amplitude_axis_ = np.asarray(amplitude["axis"], dtype=np.float64)
+                model.amplitude_mean_ = np.asarray(amplitude["mean"], dtype=np.float64)
+                a_lo, a_hi = amplitude["range"]
+                model.amplitude_range_ = (float(a_lo), float(a_hi))
             model.noise_frames_, model.smooth_frames_ = map(float, meta["smoothness"])
             model.phase_tempo_ = np.asarray(meta["phase_tempo"], dtype=np.float64)
             model.phase_start_ = np.asarray(meta["phase_start"], dtype=np.float64)

@@ -19,7 +19,7 @@ from worker.synthesis.errors import (
     SkeletonMismatchError,
     TooFewClipsError,
 )
-from worker.synthesis.model import MotionSynthesisModel
+from worker.synthesis.model import AMPLITUDE_WEIGHT, MotionSynthesisModel
 from worker.synthesis.representation import build_structure, one_skeleton, represent
 
 FAST: dict[str, Any] = {"max_iter": 15, "max_opt_rows": 200, "n_inducing": 20, "exact_max": 60}
@@ -292,3 +292,47 @@ def test_harmonics_widen_the_frame_and_sample(walk_clips: list[BvhClip]) -> None
     assert three.width_ == one.width_ + 4
     clip = three.sample(40, np.random.default_rng(0))
     assert clip.n_frames == 40 and np.isfinite(clip.values).all()
+
+
+def test_acceptance_test_asks_the_takes_amplitude(
+    model: MotionSynthesisModel, walk_clips: list[BvhClip], tmp_path: Path
+) -> None:
+    import json
+
+    _, _, _, _, frames = model.training_frames(walk_clips)
+    lo, hi = model.amplitude_range_ or (0.0, 0.0)
+    takes = [model.frames_amplitude(f) for f in frames]
+    assert 0 < lo <= hi and min(takes) == pytest.approx(lo) and max(takes) == pytest.approx(hi)
+    take = frames[int(np.argmin(takes))]
+    damped = take.copy()
+    damped[:, : 3 * model.structure_.n_modelled] *= 0.5  # every joint half-way to its mean
+    assert model.frames_amplitude(damped) < 0.8 * lo
+    saved = model.accept_amplitude_margin
+    try:
+        model.set_params(accept_amplitude_margin=-1.0)  # off: the speeds alone decide
+        off = model.acceptance_violation(damped)
+        model.set_params(accept_amplitude_margin=0.0)
+        assert model.acceptance_violation(take) == pytest.approx(off, abs=1e-9)
+        short = (lo - model.frames_amplitude(damped)) / lo * model.pace_range_[0]
+        assert model.acceptance_violation(damped) == pytest.approx(off + AMPLITUDE_WEIGHT * short)
+        assert model.acceptance_violation(damped) > off
+        # a piece of a long variant is not asked for it
+        assert model.acceptance_violation(damped, amplitude=False) == pytest.approx(off)
+        model.set_params(accept_amplitude_margin=0.9)  # a floor of a tenth of the takes'
+        assert model.acceptance_violation(damped) == pytest.approx(off, abs=1e-9)
+    finally:
+        model.set_params(accept_amplitude_margin=saved)
+    again = MotionSynthesisModel.load(model.save(tmp_path / "m.npz"))
+    assert again.amplitude_range_ == pytest.approx(model.amplitude_range_)
+    assert again.frames_amplitude(damped) == pytest.approx(model.frames_amplitude(damped))
+    # a bundle written before the amplitude statistics: loads, and the check is off
+    with np.load(tmp_path / "m.npz") as data:
+        arrays = {k: data[k] for k in data.files}
+    meta = json.loads(str(arrays["meta"]))
+    del meta["amplitude"]
+    arrays["meta"] = np.array(json.dumps(meta))
+    np.savez(tmp_path / "old.npz", **arrays)
+    old = MotionSynthesisModel.load(tmp_path / "old.npz")
+    assert old.amplitude_range_ is None
+    old.set_params(accept_amplitude_margin=0.0)
+    assert old.acceptance_violation(damped) == pytest.approx(off, abs=1e-9)
