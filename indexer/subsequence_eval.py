@@ -14,6 +14,11 @@ would learn it; no labels), and their stretches are compared exactly as
 ``LibraryIndex.search(..., subsequence=True)`` compares them (:func:`query_stretches`).
 Interval times are on the recording's clock: a Kinect JSON-lines recording whose first frame has
 ``timestamp`` t0 has its frames at t − t0 seconds from the start.
+
+Every returned stretch that is not a hit is also told apart (:func:`miss_kind`, ``misses`` in
+the result, for the default and the baseline): the query's action with too small an IoU (the
+boundaries), another action (the interval it overlaps most is of another label), or no labelled
+interval at all (motion between the annotated actions).
 """
 
 from __future__ import annotations
@@ -128,13 +133,36 @@ def _seconds(hit: StretchHit, frames: int, duration_s: float) -> tuple[float, fl
     return hit.start * step, min((hit.start + hit.length - 1) * step, duration_s)
 
 
+MISS_KINDS = ("right_action_low_iou", "wrong_action", "unlabelled")
+"""What a returned stretch that is not a hit overlaps most (:func:`miss_kind`)."""
+
+
+def miss_kind(
+    span: tuple[float, float], label: str, intervals: Sequence[Interval], min_iou: float
+) -> str | None:
+    """None for a hit (IoU ≥ ``min_iou`` with an interval of ``label``), else one of
+    :data:`MISS_KINDS`: the label of the interval the span overlaps longest, or none."""
+    if any(iou(span, (iv.start_s, iv.end_s)) >= min_iou for iv in intervals if iv.label == label):
+        return None
+    overlap, most = max(
+        ((min(span[1], iv.end_s) - max(span[0], iv.start_s), iv) for iv in intervals),
+        key=lambda t: t[0],
+        default=(0.0, None),
+    )
+    if most is None or overlap <= 0.0:
+        return "unlabelled"
+    return "right_action_low_iou" if most.label == label else "wrong_action"
+
+
 def _score(
     hits: Sequence[StretchHit],
     label: str,
     recordings: Sequence[Recording],
     frames: Sequence[int],
     min_iou: float,
+    misses: dict[str, int] | None = None,
 ) -> tuple[float, list[dict[str, Any]]]:
+    """Precision of ``hits`` and how each is shown; ``misses`` counts the kinds of miss."""
     shown = []
     good = 0
     for h in hits:
@@ -146,12 +174,16 @@ def _score(
             default=0.0,
         )
         good += best >= min_iou
+        kind = miss_kind((a, b), label, rec.intervals, min_iou)
+        if kind is not None and misses is not None:
+            misses[kind] = misses.get(kind, 0) + 1
         shown.append(
             {
                 "recording": rec.name,
                 "start_s": round(a, 2),
                 "end_s": round(b, 2),
                 "iou": round(best, 3),
+                **({"miss": kind} if kind is not None else {}),
             }
         )
     return good / max(len(hits), 1) if hits else 0.0, shown
@@ -214,6 +246,8 @@ def run_subsequence_eval(
     per_query: list[dict[str, Any]] = []
     query_ms: list[float] = []
     baseline_ms: list[float] = []
+    misses: dict[str, int] = dict.fromkeys(MISS_KINDS, 0)
+    baseline_misses: dict[str, int] = dict.fromkeys(MISS_KINDS, 0)
     for q, (motion, label, path) in enumerate(
         zip(queries.motions, queries.labels, queries.paths, strict=True)
     ):
@@ -221,7 +255,7 @@ def run_subsequence_eval(
         t = time.perf_counter()
         hits = query_stretches(searcher, encoder, motion, k, rows=rows) if rows.size else []
         query_ms.append((time.perf_counter() - t) * 1e3)
-        p, shown = _score(hits, label, recordings, frames, min_iou)
+        p, shown = _score(hits, label, recordings, frames, min_iou, misses)
         ours.append(p)
         entry: dict[str, Any] = {"query": path.name, "label": label, "p_at_k": p, "hits": shown}
         if baselines:
@@ -233,7 +267,7 @@ def run_subsequence_eval(
                 for h in found
             ]
             baseline_ms.append((time.perf_counter() - t) * 1e3)
-            pb, shown_b = _score(base, label, recordings, frames, min_iou)
+            pb, shown_b = _score(base, label, recordings, frames, min_iou, baseline_misses)
             theirs.append(pb)
             entry["baseline"] = {"p_at_k": pb, "hits": shown_b}
         per_query.append(entry)
@@ -249,6 +283,7 @@ def run_subsequence_eval(
         "method": "subsequence (banded DTW over stretches, facing-aligned)",
         "parameters": {**asdict(params), "scales": list(params.scales)},
         **_summary(queries.labels, ours, queries.groups),
+        "misses": misses,
         "timings": {
             "fit_s": round(fit_s, 2),
             "query_ms_p50": round(float(np.median(query_ms)), 1),
@@ -259,6 +294,7 @@ def run_subsequence_eval(
         result["baselines"] = {
             "subsequence_dtw": {
                 **_summary(queries.labels, theirs, queries.groups),
+                "misses": baseline_misses,
                 "query_ms_p50": round(float(np.median(baseline_ms)), 1),
             }
         }
@@ -413,7 +449,11 @@ def assemble_bandai_takes(
         w = csv.writer(fh)
         w.writerow(["file", "label", "subject"])
         w.writerows(
-            [(str(bandai_root / r["file"]), r["content"], r["session_group"]) for r in rows]
+            # absolute: the CSV's relative paths would be read from its own folder
+            [
+                (str((bandai_root / r["file"]).absolute()), r["content"], r["session_group"])
+                for r in rows
+            ]
         )
     return {
         "recordings": str(recordings),
