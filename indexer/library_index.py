@@ -276,7 +276,9 @@ class LibraryIndex:
         body: Body | str | None = None,
         subsequence: bool = False,
     ) -> tuple[list[Hit], dict[str, float]]:
-        """The ``k`` best clips for a query motion, and the time spent per stage (ms).
+        """The ``k`` best clips for a query motion, and the time spent per stage (keys ending in
+        ``_ms``; a subsequence search also counts the stretches its DTW compared,
+        ``stretches_compared``).
 
         ``body``: match a part of the body only (:func:`indexer.body.parse_body`); None or
         ``"whole"`` ranks whole bodies. ``subsequence``: the ``k`` best stretches of the clips

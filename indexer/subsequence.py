@@ -7,12 +7,19 @@ its own (``scales`` × the query's length), starting every ``hop_s`` seconds. A 
 spans the clip. The stretches of one clip that overlap are merged into the best of them (its
 start, end and score; ``merged`` counts the others), so that one moment yields one hit.
 
-Large libraries first pick candidate regions: every clip is cut into overlapping windows of a
-few fixed lengths (:class:`Windowing`, recorded beside the bundle in ``subsequence.json`` +
-``subsequence.npz`` by ``mocap index build --subsequence``, or computed from the stored
-sequences when that file is missing or stale), each window gets a fixed-length embedding, and
-only the stretches around the windows nearest the query's embedding are compared by DTW. A
-library of at most ``exact_up_to_frames`` frames is scanned whole.
+Large libraries first pick the stretches that DTW compares. A whole-body query scores every
+stretch of the exhaustive scan by a segment cost (:meth:`StretchSearch.candidates`): the
+squared distance of the stretch's segment means (read from running sums of the stored codes)
+to the query's, the query turned to the stretch's facing bin and the stretch's stance centred
+on itself, as the DTW does; a coarse cost (4 segments, 8 leading codes) over every stretch, a
+fine one (12 segments, every code) over the ``coarse_pool`` best, then DTW of the ``pool``
+best. A body-part query (its first-stage transform) picks regions instead: every clip is cut
+into overlapping windows of a few fixed lengths (:class:`Windowing`, recorded beside the
+bundle in ``subsequence.json`` + ``subsequence.npz`` by ``mocap index build --subsequence``,
+or computed from the stored sequences when that file is missing or stale), each window gets a
+fixed-length embedding, and only the stretches around the windows nearest the query's
+embedding are compared by DTW. A library of at most ``exact_up_to_frames`` frames is scanned
+whole.
 """
 
 from __future__ import annotations
@@ -34,7 +41,14 @@ from indexer.band_dtw import SequenceStore
 from indexer.errors import BundleError
 from indexer.features import LEG_COLUMNS
 from indexer.sequences import SequenceEncoder, resample
-from indexer.subsequence_kernels import running_sums, stretch_dtw
+from indexer.subsequence_kernels import (
+    COARSE_DIMS,
+    COARSE_SEGMENTS,
+    SegmentStage,
+    running_sums,
+    segment_means,
+    stretch_dtw,
+)
 from motion import skeleton
 from motion.normalise import NormalisedMotion
 
@@ -45,6 +59,8 @@ SIDECAR_ARRAYS = "subsequence.npz"
 SIDECAR_FORMAT = "mocap-subsequence"
 SIDECAR_VERSION = 1
 _GATED = 1e6
+FINE_SEGMENTS = 12
+"""Segment means of the fine first-stage cost (every code)."""
 
 
 class ExtendedSteps(Protocol):
@@ -80,6 +96,14 @@ class SubsequenceParams:
     region_margin : float
         The neighbourhood of a window: its span widened on each side by this many times the
         longest stretch compared.
+    coarse_pool : int
+        First stage of a whole-body query on a large library (instead of the windows): every
+        stretch gets a coarse segment cost (:data:`COARSE_SEGMENTS` segment means of its
+        first :data:`COARSE_DIMS` codes against the query's, turned to its facing and centred
+        on its stance); the ``coarse_pool`` best get a fine one (:data:`FINE_SEGMENTS`
+        segments, every code).
+    pool : int
+        The stretches of the best fine segment costs compared by DTW.
     facing_bin_deg : float or None
         Turn the query about the vertical to the mean facing of each stretch, in bins of this
         many degrees (None: compare as normalised). A long take's frames keep the facing of
@@ -104,6 +128,8 @@ class SubsequenceParams:
     exact_up_to_frames: int = 100_000
     regions: int = 200
     region_margin: float = 1.0
+    coarse_pool: int = 40_000
+    pool: int = 4_000
     facing_bin_deg: float | None = 15.0
     centre_stretches: bool = True
     refine: bool = False
@@ -116,6 +142,8 @@ class SubsequenceParams:
             raise ValueError(f"hop_s in (0, 10] and window_s in [0, 10], got {self}")
         if not self.whole_ratio >= 1.0 or self.regions < 1 or self.exact_up_to_frames < 0:
             raise ValueError(f"whole_ratio ≥ 1, regions ≥ 1, exact_up_to_frames ≥ 0: {self}")
+        if self.pool < 1 or self.coarse_pool < self.pool:
+            raise ValueError(f"pool ≥ 1 and coarse_pool ≥ pool: {self}")
 
 
 @dataclass(frozen=True)
@@ -440,6 +468,7 @@ class StretchSearch:
         self._facing: dict[int, NDArray[np.complex128]] = {}
         self._sums: tuple[FloatArray, IntArray, FloatArray] | None = None
         self._groups: dict[int, _WindowGroup] = {}
+        self._stages: tuple[SegmentStage, SegmentStage] | None = None
 
     def centring(self) -> tuple[FloatArray, IntArray, FloatArray, FloatArray] | None:
         """The kernel's centring arguments, or None when stretches are not centred."""
@@ -475,6 +504,86 @@ class StretchSearch:
             cached = np.concatenate([[0j], np.cumsum(np.exp(1j * yaw))])
             self._facing[row] = cached
         return cached
+
+    def segment_stages(self) -> tuple[SegmentStage, SegmentStage]:
+        """The running sums the coarse and the fine segment costs read (built on first use,
+        kept)."""
+        if self._stages is None:
+            if self._sums is None:
+                self._sums = running_sums(self.store.flat, self.store.offsets, self.store.dims)
+            sums, sum_offsets, means = self._sums
+            centring = self.centring()
+            if centring is not None:
+                centre = centring[3]
+                centred = np.ascontiguousarray(sums @ centre, dtype=np.float32)
+                centred_means = np.ascontiguousarray(means @ centre)
+            else:
+                centred, centred_means = np.zeros((0, 0), np.float32), np.zeros((0, 0))
+            cos_sums = np.zeros(sums.shape[0])
+            sin_sums = np.zeros(sums.shape[0])
+            if self.decode is not None and (self.params.facing_bin_deg or 0.0) > 0:
+                for r in range(len(self.store)):
+                    csum = self._facing_sums(r)
+                    at = int(sum_offsets[r])
+                    cos_sums[at : at + csum.shape[0]] = csum.real
+                    sin_sums[at : at + csum.shape[0]] = csum.imag
+            fine = SegmentStage(sums, sum_offsets, centred, centred_means, cos_sums, sin_sums)
+            self._stages = (fine.leading(COARSE_DIMS), fine)
+        return self._stages
+
+    def candidates(
+        self, query: NDArray[Any], rows: IntArray, facing: FacingQuery | None = None
+    ) -> tuple[IntArray, IntArray, IntArray, NDArray[np.bool_]]:
+        """First stage of a whole-body query: the stretches (rows, starts, lengths, whole)
+        that DTW compares (:attr:`SubsequenceParams.coarse_pool`), in the scan's order.
+
+        The stretches are those of the exhaustive scan (the same starts and lengths), so the
+        DTW distances are those it would compute; clips compared whole are always kept.
+        """
+        n = query.shape[0]
+        tasks, whole = self.tasks(n, rows, None)
+        kept = tasks[whole]
+        tasks = tasks[~whole]
+        counts = (tasks[:, 3] - tasks[:, 2]) // tasks[:, 4] + 1
+        offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        coarse_stage, fine_stage = self.segment_stages()
+        bin_deg = self.params.facing_bin_deg or 0.0
+        bin_rad = math.radians(bin_deg)
+        half = round(math.pi / bin_rad) if (facing is not None and bin_deg > 0) else 0
+        turned = [
+            np.asarray(query if (b == 0 or facing is None) else facing.encode(b * bin_rad))
+            for b in range(-half, half + 1)
+        ]
+        yaw = facing.yaw if facing is not None else 0.0
+
+        def means(segments: int) -> FloatArray:
+            return np.stack([segment_means(t, segments) for t in turned])
+
+        coarse = coarse_stage.scores(
+            means(COARSE_SEGMENTS), yaw, bin_rad, n, COARSE_DIMS, tasks=tasks, task_offsets=offsets
+        )
+        pick = np.arange(coarse.shape[0])
+        if coarse.shape[0] > self.params.coarse_pool:
+            # in the scan's order: the fine costs and the DTW then read the store in order
+            pick = np.sort(
+                np.argpartition(coarse, self.params.coarse_pool - 1)[: self.params.coarse_pool]
+            )
+        task = np.searchsorted(offsets, pick, side="right") - 1
+        r, m = tasks[task, 0], tasks[task, 1]
+        s = tasks[task, 2] + (pick - offsets[task]) * tasks[task, 4]
+        # no more segments than the shortest stretch has frames
+        segments = max(1, min(FINE_SEGMENTS, int(m.min()) if m.size else FINE_SEGMENTS))
+        fine = fine_stage.scores(
+            means(segments), yaw, bin_rad, n, self.store.dims, stretches=(r, s, m)
+        )
+        best = np.sort(np.argsort(fine, kind="stable")[: self.params.pool])
+        no = np.zeros(best.shape[0], dtype=bool)
+        return (
+            np.concatenate([kept[:, 0], r[best]]),
+            np.concatenate([np.zeros(kept.shape[0], np.int64), s[best]]),
+            np.concatenate([kept[:, 1], m[best]]),
+            np.concatenate([np.ones(kept.shape[0], dtype=bool), no]),
+        )
 
     def window_index(self) -> WindowIndex:
         if self.windows is None:
@@ -635,31 +744,36 @@ class StretchSearch:
         n = q.shape[0]
         if rows is None:
             rows = np.arange(len(self.store), dtype=np.int64)
-        regions = None
-        if not exhaustive and int(self.sizes[rows].sum()) > self.params.exact_up_to_frames:
-            regions = self.regions(q, rows, root, facing)
-        tasks, whole = self.tasks(n, rows, regions)
-        if tasks.shape[0] == 0:
-            return []
-        counts = (tasks[:, 3] - tasks[:, 2]) // tasks[:, 4] + 1
-        offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-        task_of = np.repeat(np.arange(tasks.shape[0]), counts)
-        local = np.arange(int(offsets[-1])) - offsets[task_of]
-        starts = tasks[task_of, 2] + local * tasks[task_of, 4]
-        lengths = tasks[task_of, 1]
-        bins = self.facing_bins(tasks[task_of, 0], starts, lengths, facing)
+        staged = not exhaustive and int(self.sizes[rows].sum()) > self.params.exact_up_to_frames
+        if staged and root is None:
+            # whole body: segment costs of every stretch, DTW of the best
+            srows, starts, lengths, swhole = self.candidates(q, rows, facing)
+            if srows.shape[0] == 0:
+                return []
+        else:
+            # a body part (its first-stage transform): the windows' regions
+            regions = self.regions(q, rows, root, facing) if staged else None
+            tasks, whole = self.tasks(n, rows, regions)
+            if tasks.shape[0] == 0:
+                return []
+            counts = (tasks[:, 3] - tasks[:, 2]) // tasks[:, 4] + 1
+            offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+            task_of = np.repeat(np.arange(tasks.shape[0]), counts)
+            local = np.arange(int(offsets[-1])) - offsets[task_of]
+            srows, swhole = tasks[task_of, 0], whole[task_of]
+            starts = tasks[task_of, 2] + local * tasks[task_of, 4]
+            lengths = tasks[task_of, 1]
+        bins = self.facing_bins(srows, starts, lengths, facing)
         t1 = time.perf_counter()
-        dist = self.distances(q, tasks[task_of, 0], starts, lengths, bins, steps, facing)
+        dist = self.distances(q, srows, starts, lengths, bins, steps, facing)
         if timings is not None:
             timings["select_ms"] = (t1 - t0) * 1e3
             timings["dtw_ms"] = (time.perf_counter() - t1) * 1e3
-            timings["stretches"] = float(starts.shape[0])
+            timings["stretches_compared"] = float(starts.shape[0])
         # the duration gate of whole-clip ranking: clips over 3× shorter rank after all others
-        gated = whole[task_of] & (lengths * 3 < n)
+        gated = swhole & (lengths * 3 < n)
         scores = dist + np.where(gated, _GATED, 0.0)
-        hits = merge_hits(
-            tasks[task_of, 0], starts, lengths, scores, whole[task_of], k, self.params.extend
-        )
+        hits = merge_hits(srows, starts, lengths, scores, swhole, k, self.params.extend)
         if self.params.refine:
             hits = self.refine(q, hits, steps, facing)
         return hits

@@ -6,8 +6,8 @@ assemble-bandai``, indexed by ``mocap index build``) are grown to ``hours`` of m
 the takes, then perturbed copies of their stored sequences), in a temporary folder; the
 first-stage windows are recorded beside the grown bundle (``subsequence.json``). Queries are
 real files, read and normalised as an upload would be, cut to their middle ``query_s``
-seconds. Each query is answered by the default subsequence search (windows first stage, then
-banded DTW of the stretches around the best windows) and, in the same process on the same
+seconds. Each query is answered by the default subsequence search (segment costs of every
+stretch, then banded DTW of the best few thousand) and, in the same process on the same
 library, by the exhaustive scan of every stretch of every clip (``method="band-dtw"``), the
 reference: ``recall_at_20`` is the share of the exhaustive top 20 hits that the default's top
 20 holds (a hit of the same clip whose interval has IoU ≥ 0.5 with it).
@@ -114,7 +114,16 @@ def bench_subsequence(
         first_query_s = time.perf_counter() - t0
         rss["after_first_query"] = _rss_mb()
         times: dict[str, list[float]] = {
-            n: [] for n in ("default", "encode", "first", "dtw", "exhaustive")
+            n: []
+            for n in (
+                "default",
+                "encode",
+                "first",
+                "dtw",
+                "exhaustive",
+                "stretches",
+                "exhaustive_stretches",
+            )
         }
         recall: list[float] = []
         exact: list[float] = []
@@ -128,11 +137,13 @@ def bench_subsequence(
             times["encode"].append(timings["encode_ms"])
             times["first"].append(timings.get("stretch_select_ms", 0.0))
             times["dtw"].append(timings.get("stretch_dtw_ms", 0.0))
+            times["stretches"].append(timings.get("stretches_compared", 0.0))
             if not exhaustive:
                 continue
             t2 = time.perf_counter()
-            reference, _ = library.search(motion, k=k, subsequence=True, method="band-dtw")
+            reference, scan = library.search(motion, k=k, subsequence=True, method="band-dtw")
             times["exhaustive"].append((time.perf_counter() - t2) * 1e3)
+            times["exhaustive_stretches"].append(scan.get("stretches_compared", 0.0))
             recall.append(hit_recall(found, reference))
             exact.append(
                 len({(h.id, h.start_s) for h in found} & {(h.id, h.start_s) for h in reference})
@@ -169,7 +180,11 @@ def bench_subsequence(
             "encode_p50_ms": round(float(np.median(times["encode"])), 2),
             "select_p50_ms": round(float(np.median(times["first"])), 2),
             "dtw_p50_ms": round(float(np.median(times["dtw"])), 2),
+            "stretches_compared_p50": int(np.median(times["stretches"])),
         },
+        "exhaustive_stretches_p50": (
+            int(np.median(times["exhaustive_stretches"])) if exhaustive else None
+        ),
         "first_query_s": round(first_query_s, 2),
         "build_s": {"grow": round(grow_s, 1), "windows": round(windows_s, 1)},
         "memory": {

@@ -13,10 +13,18 @@ code space is a constant offset of the stretch, computed from running sums of it
 ``b_j − δ`` with ``a_i`` is comparing ``b_j`` with ``a_i + δ``: the offset moves to the query.
 The cost is the same banded DTW as :func:`indexer.band_dtw.band_dtw` (squared step cost,
 √(total / (n + m))), checked against it in the tests.
+
+The first stage of a large library (:meth:`indexer.subsequence.StretchSearch.candidates`)
+ranks stretches by a segment cost instead (:class:`SegmentStage`): the stretch cut into a
+few near-equal segments, Σ_k ‖b̄_k − δ − ā_k‖² · max(n, m) / (n + m), b̄_k the stretch's
+segment means (two reads of the running sums each), ā_k the query's, turned to the stretch's
+facing bin; the same offset δ as above.
 """
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
 from typing import Any
 
 import numba
@@ -146,6 +154,276 @@ def _stretches(
                 queries[which[i]], shift, part[:length], window, squared, weights, prev, cur
             )
     return out
+
+
+@numba.njit(cache=True, nogil=True, fastmath=True)
+def _segment_edges(
+    length: int, edges: NDArray[np.int64], inv: FloatArray
+) -> None:  # pragma: no cover - jitted
+    """Where the segments of a stretch of ``length`` frames begin (``edges``, one more than
+    segments) and 1 / each segment's length (``inv``)."""
+    segments = inv.shape[0]
+    for k in range(segments + 1):
+        edges[k] = (k * length + segments // 2) // segments
+    for k in range(segments):
+        inv[k] = 1.0 / max(edges[k + 1] - edges[k], 1)
+
+
+@numba.njit(cache=True, nogil=True, fastmath=True)
+def _segment_cost(
+    sums: AnyFloats,
+    at: int,
+    edges: NDArray[np.int64],
+    inv: FloatArray,
+    dims: int,
+    delta: FloatArray,
+    query: FloatArray,
+) -> float:  # pragma: no cover - jitted
+    """Σ_k ‖mean of the stretch's segment k − δ − query[k]‖² over the first ``dims`` codes;
+    the stretch starts at line ``at`` of the running ``sums``, split at ``edges``."""
+    total = 0.0
+    for k in range(inv.shape[0]):
+        a0 = at + edges[k]
+        a1 = at + edges[k + 1]
+        w = inv[k]
+        for j in range(dims):
+            v = (sums[a1, j] - sums[a0, j]) * w - delta[j] - query[k, j]
+            total += v * v
+    return total
+
+
+@numba.njit(cache=True, nogil=True, fastmath=True)
+def _facing_bin(
+    cos_sums: AnyFloats,
+    sin_sums: AnyFloats,
+    at: int,
+    length: int,
+    cos_yaw: float,
+    sin_yaw: float,
+    bin_rad: float,
+    half: int,
+) -> int:  # pragma: no cover - jitted
+    """The stretch's mean facing relative to the query's, as an index of the turned queries
+    (0 … 2·half: bin −half … half)."""
+    c = cos_sums[at + length] - cos_sums[at]
+    s = sin_sums[at + length] - sin_sums[at]
+    # the stretch's facing turned by −yaw: an angle in (−π, π] without wrapping
+    b = int(np.round(math.atan2(s * cos_yaw - c * sin_yaw, c * cos_yaw + s * sin_yaw) / bin_rad))
+    return min(max(b, -half), half) + half
+
+
+@numba.njit(cache=True, parallel=True, fastmath=True)
+def _segment_scores(
+    rows: NDArray[np.int64],
+    starts: NDArray[np.int64],
+    lengths: NDArray[np.int64],
+    sums: AnyFloats,
+    sum_offsets: NDArray[np.int64],
+    centred_sums: AnyFloats,
+    centred_means: FloatArray,
+    cos_sums: AnyFloats,
+    sin_sums: AnyFloats,
+    queries: FloatArray,
+    yaw: float,
+    bin_rad: float,
+    dims: int,
+    n: int,
+) -> NDArray[np.float32]:  # pragma: no cover - jitted
+    """Segment cost of stretch i = (rows[i], starts[i], lengths[i]) against the segment means
+    ``queries[bin]`` (bins, segments, ≥ dims) of the query turned to the stretch's facing bin,
+    scaled by max(n, m) / (n + m) as the DTW's path over its normalisation."""
+    count = rows.shape[0]
+    segments = queries.shape[1]
+    half = (queries.shape[0] - 1) // 2
+    centring = centred_sums.shape[0] > 0
+    out = np.empty(count, dtype=np.float32)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    chunk = 1024
+    for c in numba.prange((count + chunk - 1) // chunk):
+        delta = np.zeros(dims)
+        edges = np.zeros(segments + 1, dtype=np.int64)
+        inv = np.zeros(segments)
+        split = -1
+        for i in range(c * chunk, min(count, (c + 1) * chunk)):
+            r, s, m = rows[i], starts[i], lengths[i]
+            if m != split:
+                _segment_edges(m, edges, inv)
+                split = m
+            at = sum_offsets[r] + s
+            if centring:
+                for j in range(dims):
+                    delta[j] = (centred_sums[at + m, j] - centred_sums[at, j]) / m - (
+                        centred_means[r, j]
+                    )
+            b = _facing_bin(cos_sums, sin_sums, at, m, cy, sy, bin_rad, half) if half > 0 else 0
+            cost = _segment_cost(sums, at, edges, inv, dims, delta, queries[b])
+            out[i] = cost * max(n, m) / (n + m)
+    return out
+
+
+COARSE_SEGMENTS = 4
+"""Segment means of the coarse cost (:func:`_coarse_scores`, written out for them)."""
+COARSE_DIMS = 8
+"""Leading codes (PCA order) of the coarse cost."""
+
+
+@numba.njit(cache=True, nogil=True, fastmath=True)
+def _fast_atan2(y: float, x: float) -> float:  # pragma: no cover - jitted
+    """atan2 within 3e-4 rad (a polynomial on [0, 1], then the octant): a facing bin of the
+    coarse stage, several times cheaper than ``math.atan2``."""
+    ax, ay = abs(x), abs(y)
+    big = max(ax, ay)
+    if big == 0.0:
+        return 0.0
+    a = min(ax, ay) / big
+    q = a * a
+    r = ((-0.0464964749 * q + 0.15931422) * q - 0.327622764) * q * a + a
+    if ay > ax:
+        r = 1.5707963267948966 - r
+    if x < 0.0:
+        r = 3.141592653589793 - r
+    return -r if y < 0.0 else r
+
+
+@numba.njit(cache=True, parallel=True, fastmath=True)
+def _coarse_scores(
+    tasks: NDArray[np.int64],
+    task_offsets: NDArray[np.int64],
+    sums: AnyFloats,
+    sum_offsets: NDArray[np.int64],
+    centred_sums: AnyFloats,
+    centred_means: FloatArray,
+    cos_sums: AnyFloats,
+    sin_sums: AnyFloats,
+    queries: FloatArray,
+    yaw: float,
+    bin_rad: float,
+    n: int,
+) -> NDArray[np.float32]:  # pragma: no cover - jitted
+    """:func:`_segment_scores` with 4 segments and the first 8 codes, of every stretch of the
+    tasks ``(row, length, first, last, hop)``, task t's at ``task_offsets[t]`` onwards.
+
+    Written out with constant sizes (the coarse stage scores every stretch of the library:
+    a generic loop runs ≈ 4× slower and does not scale over threads).
+    """
+    half = (queries.shape[0] - 1) // 2
+    centring = centred_sums.shape[0] > 0
+    out = np.empty(task_offsets[-1], dtype=np.float32)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    for t in numba.prange(tasks.shape[0]):
+        r, m, first, last, hop = tasks[t, 0], tasks[t, 1], tasks[t, 2], tasks[t, 3], tasks[t, 4]
+        scale = max(n, m) / (n + m)
+        e1, e2, e3 = (m + 2) // 4, (2 * m + 2) // 4, (3 * m + 2) // 4
+        w0, w1 = 1.0 / max(e1, 1), 1.0 / max(e2 - e1, 1)
+        w2, w3 = 1.0 / max(e3 - e2, 1), 1.0 / max(m - e3, 1)
+        base = sum_offsets[r]
+        inv_m = 1.0 / m
+        i = task_offsets[t]
+        for s in range(first, last + 1, hop):
+            at = base + s
+            b = 0
+            if half > 0:
+                c = cos_sums[at + m] - cos_sums[at]
+                si = sin_sums[at + m] - sin_sums[at]
+                b = int(np.round(_fast_atan2(si * cy - c * sy, c * cy + si * sy) / bin_rad))
+                b = min(max(b, -half), half) + half
+            total = 0.0
+            for j in range(8):
+                delta = 0.0
+                if centring:
+                    delta = (centred_sums[at + m, j] - centred_sums[at, j]) * inv_m - (
+                        centred_means[r, j]
+                    )
+                p0, p1, p2 = sums[at, j], sums[at + e1, j], sums[at + e2, j]
+                p3, p4 = sums[at + e3, j], sums[at + m, j]
+                v0 = (p1 - p0) * w0 - delta - queries[b, 0, j]
+                v1 = (p2 - p1) * w1 - delta - queries[b, 1, j]
+                v2 = (p3 - p2) * w2 - delta - queries[b, 2, j]
+                v3 = (p4 - p3) * w3 - delta - queries[b, 3, j]
+                total += v0 * v0 + v1 * v1 + v2 * v2 + v3 * v3
+            out[i] = total * scale
+            i += 1
+    return out
+
+
+def segment_means(sequence: AnyFloats, segments: int) -> FloatArray:
+    """The means of ``segments`` consecutive near-equal parts of a sequence (segments, d),
+    split as the kernels split a stretch."""
+    seq = np.asarray(sequence, dtype=np.float64)
+    n = seq.shape[0]
+    edges = [(k * n + segments // 2) // segments for k in range(segments + 1)]
+    return np.stack(
+        [seq[edges[k] : max(edges[k + 1], edges[k] + 1)].mean(axis=0) for k in range(segments)]
+    )
+
+
+@dataclass
+class SegmentStage:
+    """What a segment-means stage reads: the store's running sums (:func:`running_sums`, or
+    their first codes in float32 for a coarse stage: a tenth of the memory traffic), the same
+    projected by the stance centring (``sums @ centre``) and the running sums of each frame's
+    facing (cos, sin), all packed like ``sums``."""
+
+    sums: NDArray[np.floating[Any]]
+    sum_offsets: NDArray[np.int64]
+    centred_sums: NDArray[np.floating[Any]]
+    centred_means: FloatArray
+    cos_sums: NDArray[np.floating[Any]]
+    sin_sums: NDArray[np.floating[Any]]
+
+    def leading(self, dims: int) -> SegmentStage:
+        """The stage on the first ``dims`` codes, in float32 (running sums of a take stay
+        within float32's 7 digits of the segment means' differences)."""
+
+        def cut(a: NDArray[np.floating[Any]]) -> NDArray[np.float32]:
+            return np.ascontiguousarray(a[:, :dims] if a.shape[0] else a, dtype=np.float32)
+
+        return SegmentStage(
+            cut(self.sums),
+            self.sum_offsets,
+            cut(self.centred_sums),
+            np.ascontiguousarray(self.centred_means[:, :dims] if self.centred_means.size else
+                                 self.centred_means),
+            np.ascontiguousarray(self.cos_sums, dtype=np.float32),
+            np.ascontiguousarray(self.sin_sums, dtype=np.float32),
+        )  # fmt: skip
+
+    def scores(
+        self,
+        queries: FloatArray,
+        yaw: float,
+        bin_rad: float,
+        n: int,
+        dims: int,
+        *,
+        tasks: NDArray[np.int64] | None = None,
+        task_offsets: NDArray[np.int64] | None = None,
+        stretches: tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]] | None = None,
+    ) -> NDArray[np.float32]:
+        """Segment costs of the stretches of ``tasks`` or of explicit ``stretches`` (rows,
+        starts, lengths) against ``queries`` (2·h + 1, segments, d): the segment means of the
+        query turned to facing bins −h … h (h = 0: unturned)."""
+        q = np.ascontiguousarray(queries, dtype=np.float64)
+        dims = max(1, min(int(dims), self.sums.shape[1], q.shape[2]))
+        arrays = (
+            self.sums, self.sum_offsets, self.centred_sums, self.centred_means,
+            self.cos_sums, self.sin_sums, q,
+        )  # fmt: skip
+        if stretches is not None:
+            r, s, m = (np.ascontiguousarray(a, dtype=np.int64) for a in stretches)
+            out: NDArray[np.float32] = _segment_scores(
+                r, s, m, *arrays, float(yaw), float(bin_rad), dims, int(n)
+            )
+            return out
+        if tasks is None or task_offsets is None:
+            raise ValueError("give tasks and their offsets, or stretches")
+        if q.shape[1] != COARSE_SEGMENTS or dims != COARSE_DIMS:
+            raise ValueError(f"the tasks' scores are coarse: {COARSE_SEGMENTS} segments, "
+                             f"{COARSE_DIMS} codes, got {q.shape[1]}, {dims}")  # fmt: skip
+        t = np.ascontiguousarray(tasks, dtype=np.int64)
+        o = np.ascontiguousarray(task_offsets, dtype=np.int64)
+        out = _coarse_scores(t, o, *arrays, float(yaw), float(bin_rad), int(n))
+        return out
 
 
 _EMPTY = np.empty((0, 0))

@@ -180,6 +180,7 @@ def search_stretches(
         "encode_ms": (t1 - t0) * 1e3,
         "stretch_ms": (t2 - t1) * 1e3,
         **{f"stretch_{n}": v for n, v in stages.items() if n.endswith("_ms")},
+        "stretches_compared": stages.get("stretches_compared", 0.0),
         "total_ms": (time.perf_counter() - t0) * 1e3,
     }
     return hits, timings

@@ -118,6 +118,12 @@ def subsequence(
     exact_up_to_frames: Annotated[
         int | None, typer.Option(min=0, help="Scan libraries up to this many frames whole")
     ] = None,
+    pool: Annotated[
+        int | None, typer.Option(min=1, help="Stretches compared by DTW (default: the searcher's)")
+    ] = None,
+    coarse_pool: Annotated[
+        int | None, typer.Option(min=1, help="Stretches given the fine segment cost")
+    ] = None,
     exhaustive: Annotated[
         bool, typer.Option(help="Also scan every stretch: the recall reference")
     ] = True,
@@ -145,6 +151,15 @@ def subsequence(
         params = dataclasses.replace(params, region_margin=margin)
     if exact_up_to_frames is not None:
         params = dataclasses.replace(params, exact_up_to_frames=exact_up_to_frames)
+    if pool is not None:
+        params = dataclasses.replace(params, pool=pool)
+    if coarse_pool is not None:
+        params = dataclasses.replace(params, coarse_pool=coarse_pool)
+    try:
+        params.validate()
+    except ValueError as exc:
+        err_console.print(f"[red]{exc}[/red]")
+        raise typer.Exit(2) from exc
     result = bench_subsequence(
         index,
         files,

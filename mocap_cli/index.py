@@ -385,7 +385,12 @@ def search(
         **({"subsequence": True} if subsequence else {}),
         "k": k,
         "results": [h.as_dict() for h in hits],
-        "timings_ms": timings,
+        "timings_ms": {n: v for n, v in timings.items() if n.endswith("_ms")},
+        **(
+            {"stretches_compared": int(timings["stretches_compared"])}
+            if "stretches_compared" in timings
+            else {}
+        ),
     }
     if as_json:
         _print(result)

@@ -28,6 +28,11 @@ from service.json_body import loads_bounded
 from service.paths import public_path
 
 
+def milliseconds(timings: dict[str, float]) -> dict[str, float]:
+    """The stage times of a search (``*_ms``), without its counts (``stretches_compared``)."""
+    return {name: value for name, value in timings.items() if name.endswith("_ms")}
+
+
 def query_limits(settings: Settings) -> ReadLimits:
     """The reader bounds for one query or upload."""
     return ReadLimits(
@@ -183,7 +188,7 @@ def run_search(
         "k": k,
         "query": shown,
         "results": hits_out(hits, roots=roots),
-        "timings_ms": {"read_ms": read_ms, **timings},
+        "timings_ms": {"read_ms": read_ms, **milliseconds(timings)},
     }
 
 

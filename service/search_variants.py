@@ -441,7 +441,11 @@ def plan_variants(
         k=options.k,
         candidates=pool,
         group=options.group,
-        timings_ms={"read_ms": read_ms, **timings, "group_ms": group_ms},
+        timings_ms={
+            "read_ms": read_ms,
+            **search_service.milliseconds(timings),
+            "group_ms": group_ms,
+        },
     )
 
 

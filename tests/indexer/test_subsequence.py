@@ -257,18 +257,90 @@ def test_a_turnable_query_is_the_turned_motion_encoded(take: Take) -> None:
         )
 
 
-def test_the_windows_first_stage_finds_a_turned_wave(take: Take) -> None:
-    """Forced on (no frame limit) with few regions: the windows are compared with the query
-    turned to their facing and centred on themselves, so the turned wave is still found."""
+def test_the_first_stages_find_a_turned_wave(take: Take) -> None:
+    """Forced on (no frame limit) with small pools: the segment costs (whole body) and the
+    windows (a body part's transform) compare the query turned to each stretch's or window's
+    facing and centred on its stance, so the turned wave is still found, with the score of
+    the exhaustive scan, after DTW of a few stretches only."""
+    from indexer.subsequence import FacingQuery, TurnableQuery, mean_facing
+
     query = rotate_motion(take.other_wave, float(np.radians(60.0)))
-    staged = SubsequenceParams(exact_up_to_frames=0, regions=3, region_margin=0.25)
-    timings: dict[str, float] = {}
+    staged = SubsequenceParams(
+        exact_up_to_frames=0, regions=3, region_margin=0.25, coarse_pool=60, pool=20
+    )
     searcher = _searcher(take, staged)
+    exhaustive = query_stretches(searcher, take.encoder, query, 1, exhaustive=True)[0]
+    timings: dict[str, float] = {}
     hit = query_stretches(searcher, take.encoder, query, 1, timings=timings)[0]
     assert iou(_seconds(take, hit.start, hit.length), take.wave) >= 0.5
-    exhaustive = query_stretches(searcher, take.encoder, query, 1, exhaustive=True)[0]
     assert hit.score == pytest.approx(exhaustive.score, rel=1e-6)
-    assert 0 < timings["stretches"] < take.frames
+    assert timings["stretches_compared"] == 20
+    # a body part's first stage: the windows nearest the query
+    facing = FacingQuery(mean_facing(query), TurnableQuery(take.encoder, query).sequence)
+    sequence = take.encoder.sequence(query)
+    root = np.eye(sequence.shape[1])
+    windows: dict[str, float] = {}
+    (part,) = searcher.search(sequence, 1, root=root, facing=facing, timings=windows)
+    assert iou(_seconds(take, part.start, part.length), take.wave) >= 0.5
+    assert part.score == pytest.approx(exhaustive.score, rel=1e-6)
+    assert 0 < windows["stretches_compared"] < take.frames
+
+
+def test_segment_costs_are_those_of_the_stretches_segment_means() -> None:
+    """The coarse (every stretch of tasks) and fine (listed stretches) costs: Σ over
+    segments of ‖segment mean − δ − the query's, turned to the stretch's facing bin‖²."""
+    from indexer.subsequence_kernels import (
+        COARSE_DIMS,
+        COARSE_SEGMENTS,
+        SegmentStage,
+        running_sums,
+        segment_means,
+    )
+
+    rng = np.random.default_rng(3)
+    dims, n, bin_rad, yaw = 10, 12, np.radians(15.0), 0.4
+    seqs = [rng.normal(size=(60, dims)), rng.normal(size=(45, dims))]
+    store = SequenceStore(seqs)
+    sums, sum_offsets, means = running_sums(store.flat, store.offsets, dims)
+    centre = rng.normal(size=(dims, dims)) * 0.3
+    facings = [rng.uniform(-np.pi, np.pi, size=s.shape[0]) for s in seqs]
+    cos_sums, sin_sums = np.zeros(sums.shape[0]), np.zeros(sums.shape[0])
+    for r, f in enumerate(facings):
+        at = sum_offsets[r]
+        cos_sums[at + 1 : at + 1 + f.size] = np.cumsum(np.cos(f))
+        sin_sums[at + 1 : at + 1 + f.size] = np.cumsum(np.sin(f))
+    fine = SegmentStage(sums, sum_offsets, sums @ centre, means @ centre, cos_sums, sin_sums)
+    half = 12
+    queries = rng.normal(size=(2 * half + 1, n, dims))
+
+    def expected(r: int, s: int, m: int, segments: int, d: int) -> float:
+        part = seqs[r][s : s + m]
+        delta = (part.mean(axis=0) - seqs[r].mean(axis=0)) @ centre
+        f = facings[r][s : s + m]
+        turn = np.angle(np.exp(1j * (np.angle(np.exp(1j * f).sum()) - yaw)))
+        b = int(np.clip(np.round(turn / bin_rad), -half, half)) + half
+        got = segment_means(part - delta, segments)[:, :d]
+        want = segment_means(queries[b], segments)[:, :d]
+        return float(((got - want) ** 2).sum() * max(n, m) / (n + m))
+
+    rows, starts, lengths = np.array([0, 0, 1]), np.array([0, 17, 5]), np.array([12, 30, 40])
+    q_fine = np.stack([segment_means(q, 6) for q in queries])
+    got = fine.scores(q_fine, yaw, bin_rad, n, dims, stretches=(rows, starts, lengths))
+    want = [expected(r, s, m, 6, dims) for r, s, m in zip(rows, starts, lengths, strict=True)]
+    np.testing.assert_allclose(got, want, rtol=1e-4)
+    coarse = fine.leading(COARSE_DIMS)
+    tasks = np.array([[0, 14, 0, 46, 3], [1, 20, 2, 25, 1]])
+    counts = (tasks[:, 3] - tasks[:, 2]) // tasks[:, 4] + 1
+    offsets = np.concatenate([[0], np.cumsum(counts)])
+    q_coarse = np.stack([segment_means(q, COARSE_SEGMENTS)[:, :COARSE_DIMS] for q in queries])
+    got = coarse.scores(q_coarse, yaw, bin_rad, n, COARSE_DIMS, tasks=tasks, task_offsets=offsets)
+    want = [
+        expected(r, s, m, COARSE_SEGMENTS, COARSE_DIMS)
+        for r, m, first, last, hop in tasks.tolist()
+        for s in range(first, last + 1, hop)
+    ]
+    assert got.shape == (int(offsets[-1]),)
+    np.testing.assert_allclose(got, want, rtol=1e-3)
 
 
 def test_a_hit_widens_over_the_stretches_that_match_nearly_as_well() -> None:

@@ -103,19 +103,24 @@ def test_eval_subsequence_scores_the_default_beside_the_baseline(
 def test_bench_subsequence_grows_takes_and_scores_the_first_stage(
     mocap: Mocap, long_take: dict[str, Path], tmp_path: Path
 ) -> None:
-    """A tiny run: the take grown to 0.02 h, the windows' first stage forced on (no frame
-    limit), the exhaustive scan beside it."""
+    """A tiny run: the take grown to 0.02 h, the first stage forced on (no frame limit) with
+    small pools, the exhaustive scan beside it."""
     root = long_take["root"]
     index = tmp_path / "index"
     assert mocap("index", "build", long_take["take"], "--index", index).returncode == 0
-    run = mocap(
+    args = [
         "bench", "subsequence", root / "queries", "--index", index, "--hours", "0.02",
-        "--queries", "2", "--query-s", "1.5", "--exact-up-to-frames", "0", "--regions", "20",
-    )  # fmt: skip
+        "--queries", "2", "--query-s", "1.5", "--exact-up-to-frames", "0",
+    ]  # fmt: skip
+    run = mocap(*args, "--pool", "50", "--coarse-pool", "200")
     assert run.returncode == 0, run.stderr
     result = json.loads(run.stdout)
     assert result["hours"] >= 0.015 and result["queries"] == 2 and result["windows"] > 0
-    assert result["parameters"]["regions"] == 20
+    assert result["parameters"]["pool"] == 50 and result["parameters"]["coarse_pool"] == 200
+    assert result["default"]["stretches_compared_p50"] == 50
+    assert result["exhaustive_stretches_p50"] > 200
+    bad = mocap(*args, "--pool", "50", "--coarse-pool", "20")
+    assert bad.returncode == 2 and "coarse_pool" in bad.stderr
     assert 0.0 <= result["recall_at_20"] <= 1.0
     assert result["default"]["p50_ms"] > 0 and result["exhaustive"]["p50_ms"] > 0
     assert set(result["memory"]) >= {"peak_rss_mb", "disk_sidecar_bytes"}
