@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from mocap_common.threads import one_blas_thread
+from worker.correction.corrector import CorrectorSettings
 from worker.correction.frames import missing_mask
 from worker.correction.model import CorrectionModel
 from worker.correction.simulator import Camera, simulate
@@ -69,7 +70,13 @@ def _time_stream(
     return float(np.median(rates)), float(np.median(p50)), float(np.median(p99))
 
 
-def bench_correction(model_path: Path, *, frames: int = 3000, repeats: int = 5) -> dict[str, Any]:
+def bench_correction(
+    model_path: Path,
+    *,
+    frames: int = 3000,
+    repeats: int = 5,
+    settings: CorrectorSettings | None = None,
+) -> dict[str, Any]:
     """Frames/s and p50/p99 per-frame latency of ``correct_frame`` (medians over ``repeats``).
 
     One stream in one Python thread, with BLAS/OpenMP pools limited to one thread
@@ -82,7 +89,7 @@ def bench_correction(model_path: Path, *, frames: int = 3000, repeats: int = 5) 
     pos, trk, stamps = sample_stream(frames)
     load_before = os.getloadavg()
     with one_blas_thread():
-        corrector = model.corrector()
+        corrector = model.corrector(settings=settings)
         for t in range(min(50, frames)):  # warm-up (numba kernels, caches)
             corrector.correct_frame(pos[t], trk[t], stamps[t])
         corrector.reset()
@@ -127,5 +134,6 @@ def bench_correction(model_path: Path, *, frames: int = 3000, repeats: int = 5) 
         },
         "ratio_to_thesis": round(fps / 22.0, 1),
         "n_inducing": int(model.prior.n_inducing),
+        "unswap_legs": bool(corrector.settings.unswap_legs),
         "targets": {"frames_per_s_ge_1000": fps >= 1000, "p99_le_2ms": p99 <= 2.0},
     }

@@ -42,6 +42,7 @@ velocity from there to the observation does not hold at first.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from typing import Any
@@ -168,13 +169,48 @@ class CorrectorSettings:
     reacquire_frames: int = 3
     reacquire_ramp: bool = True
     lengths_from_output: bool = False
-    unswap_legs: bool = False
-    """Undo Kinect v1's left/right leg swaps before correcting (off: it harms, see docs)."""
+    unswap_legs: bool | None = None
+    """Undo Kinect v1's left/right leg swaps before correcting. ``None`` (the default): on when
+    the model's prior was trained with the ``leg-swap`` noise family
+    (:meth:`~worker.correction.model.CorrectionModel.corrector` decides; a bare
+    :class:`PostureCorrector` leaves it off), since only such a prior can tell a swapped leg set
+    from a kept one."""
+    leg_swap_method: str = "evidence"
+    """``"evidence"``: a two-state hidden Markov model filtered forward (:class:`LegSwapFilter`,
+    issue 14); ``"heuristic"``: the first tracker (jumps toggle, crossed legs set), which fires
+    falsely (docs/correction.md)."""
     swap_margin_cm: float = 4.0
+    """The heuristic tracker's margin (cm)."""
+    swap_switch_prob: float = 0.02
+    """Evidence filter: probability per frame (at 30 fps) that the sensor starts or stops a swap
+    while the body is turned from it."""
+    swap_turned_deg: float = 35.0
+    """Evidence filter: the body counts as turned from the sensor beyond this angle (degrees)
+    between its facing and the direction to the sensor (Kinect swaps turned bodies; the
+    ``leg-swap`` family swaps beyond 45° of the true facing)."""
+    swap_frontal_nats: float = 8.0
+    """Evidence filter: log-odds against the swapped state while the body faces the sensor."""
+    swap_noise_cm: float = 2.0
+    """Evidence filter: spread (per axis, cm) of a good leg observation about the prior's
+    prediction, added to the prior's own variance."""
+    swap_prior_weight: float = 0.2
+    """Evidence filter: weight of the spatial prior's log-likelihoods (a temperature: at 1 the
+    prior's own errors at side views outweigh the legs' motion, docs/correction.md)."""
+    swap_sides_nats: float = 2.0
+    """Evidence filter: log-odds against a swap when the raw knees and ankles are clearly on
+    their own sides of the hip line (:func:`legs_sides_cm` beyond ``swap_margin_cm``, full at
+    twice it); 0 switches the cue off."""
+    swap_step_cm: float = 3.0
+    """Evidence filter: spread (per axis, cm) of a leg joint's move between two frames 1/30 s
+    apart (scaled with the time step)."""
     max_move_tracked_cm: float | None = None
     """Do no harm (issue 14, off by default): a joint the sensor tracks with reliability ≥
     ``well_tracked`` is moved at most this far from its observation (cm)."""
     well_tracked: float = 0.9
+    tracked_prior_floor: float = 0.0
+    """Mixture data term only: the prior probability that a *tracked* joint's observation is
+    good is at least this, whatever the reliability cues say (0: off). The cue's veto then
+    hands the joint to the prior only where the prior disagrees with the observation."""
     floor_from_input: bool = True
     """Do no harm at the floor: no corrected foot or ankle ends lower (camera y) than the lowest
     foot or ankle the sensor reported in that frame."""
@@ -260,6 +296,9 @@ LEG_PAIRS = np.array(
     [(_L[f"{p}Left"], _L[f"{p}Right"]) for p in ("Knee", "Ankle", "Foot")], dtype=np.intp
 )
 """The joints a Kinect leg swap exchanges: (left, right) knees, ankles and feet."""
+_LEG_PAIRS_C = np.ascontiguousarray(LEG_PAIRS)
+_HIP_LEFT, _HIP_RIGHT = _L["HipLeft"], _L["HipRight"]
+_SIDE_JOINTS = np.array([*LEG_PAIRS[:2].ravel(), _HIP_LEFT, _HIP_RIGHT], dtype=np.intp)
 FEET = np.array([_L[n] for n in ("FootLeft", "FootRight", "AnkleLeft", "AnkleRight")])
 """The joints whose height the floor checks read."""
 
@@ -292,6 +331,30 @@ def legs_crossed(cm: FloatArray, present: NDArray[np.bool_], margin_cm: float) -
     return 0
 
 
+def legs_sides_cm(cm: FloatArray, present: NDArray[np.bool_]) -> float | None:
+    """Mean separation (cm) of the left from the right knee and ankle along the hip line
+    (right hip to left hip): positive on their own sides; ``None`` without hips, knees, ankles."""
+    if not present[_SIDE_JOINTS].all():
+        return None
+    return float(_legs_sides(np.ascontiguousarray(cm, dtype=np.float64)))
+
+
+@njit(cache=True)
+def _legs_sides(cm: FloatArray) -> float:  # pragma: no cover - compiled
+    hl, hr = _HIP_LEFT, _HIP_RIGHT
+    ax = cm[hl, 0] - cm[hr, 0]
+    ay = cm[hl, 1] - cm[hr, 1]
+    az = cm[hl, 2] - cm[hr, 2]
+    n = max(np.sqrt(ax * ax + ay * ay + az * az), 1e-6)
+    total = 0.0
+    for p in range(2):  # knees, ankles
+        a, b = _LEG_PAIRS_C[p, 0], _LEG_PAIRS_C[p, 1]
+        total += (
+            (cm[a, 0] - cm[b, 0]) * ax + (cm[a, 1] - cm[b, 1]) * ay + (cm[a, 2] - cm[b, 2]) * az
+        )
+    return total / (2.0 * n)
+
+
 def legs_jumped(
     cm: FloatArray, present: NDArray[np.bool_], previous: FloatArray, margin_cm: float
 ) -> bool:
@@ -313,6 +376,146 @@ def legs_jumped(
 def legs_swapped(cm: FloatArray, present: NDArray[np.bool_], margin_cm: float = 4.0) -> bool:
     """The static cue alone: the legs are crossed over the hip line (see :func:`legs_crossed`)."""
     return legs_crossed(cm, present, margin_cm) > 0
+
+
+def _swap_order() -> NDArray[np.intp]:
+    order = np.arange(skeleton.N_JOINTS)
+    order[LEG_PAIRS[:, 0]], order[LEG_PAIRS[:, 1]] = LEG_PAIRS[:, 1], LEG_PAIRS[:, 0]
+    return order
+
+
+SWAP_ORDER = _swap_order()
+"""Row order that swaps the lower legs of a (20, ...) array (``a[SWAP_ORDER]``)."""
+LEG_JOINTS = LEG_PAIRS.ravel()
+SWAP_AFFECTED = np.array(sorted([*LEG_JOINTS, _HIP_LEFT, _HIP_RIGHT]), dtype=np.intp)
+"""Joints whose prior features a leg swap changes: the legs and their parents, the hips."""
+_SWAP_AFFECTED_KEY = tuple(int(j) for j in SWAP_AFFECTED)
+_LOG_2PI = float(np.log(2.0 * np.pi))
+
+
+def leg_prior_loglik(
+    mu: FloatArray,
+    var: FloatArray,
+    states: NDArray[np.integer],
+    noise_cm: float,
+    outlier_cm: float,
+) -> float:
+    """Log-likelihood of a frame's lower-leg observations under the spatial prior.
+
+    The observation of each knee, ankle and foot is the truth (residual 0) up to a good
+    observation's spread ``noise_cm`` with probability 0.9 if tracked (0.5 otherwise), else up
+    to ``outlier_cm``; the prior says the residual is N(μ, σ²) per axis. Scoring one frame as
+    observed and with its legs swapped, a prior that has seen swaps (it predicts large
+    residuals for a swapped leg set) tells the two apart.
+
+    Parameters
+    ----------
+    mu, var : ndarray of shape (20, 3)
+        The prior's prediction for the frame (cm, cm²).
+    states : ndarray of shape (20,)
+        Tracking states the prior read.
+    noise_cm, outlier_cm : float
+    """
+    tracked = np.ascontiguousarray(states[LEG_JOINTS] == 2)
+    m = np.ascontiguousarray(mu[LEG_JOINTS], dtype=np.float64)
+    v = np.ascontiguousarray(var[LEG_JOINTS], dtype=np.float64)
+    return float(_leg_prior_loglik(m, v, tracked, float(noise_cm), float(outlier_cm)))
+
+
+@njit(cache=True)
+def _leg_prior_loglik(
+    m: FloatArray, v: FloatArray, tracked: NDArray[np.bool_], noise: float, outlier: float
+) -> float:  # pragma: no cover - compiled
+    total = 0.0
+    log_2pi = np.log(2.0 * np.pi)
+    for j in range(m.shape[0]):
+        good = 0.9 if tracked[j] else 0.5
+        lg = 0.0
+        lb = 0.0
+        for k in range(3):
+            gv = v[j, k] + noise * noise
+            bv = v[j, k] + outlier * outlier
+            lg -= 0.5 * (m[j, k] * m[j, k] / gv + np.log(gv) + log_2pi)
+            lb -= 0.5 * (m[j, k] * m[j, k] / bv + np.log(bv) + log_2pi)
+        a = np.log(good) + lg
+        b = np.log(1.0 - good) + lb
+        top = max(a, b)
+        total += top + np.log(np.exp(a - top) + np.exp(b - top))
+    return total
+
+
+def leg_step_loglik(
+    cm: FloatArray, previous: FloatArray, step_cm: float, outlier_cm: float = 30.0
+) -> FloatArray:
+    """Log-likelihood of the legs' move since the previous raw frame, kept or crossed, (2,).
+
+    ``cm`` (20, 3) the frame and ``previous`` (6, 3) the previous frame's :data:`LEG_JOINTS`
+    (both raw, cm). Entry 0: each joint moved from its own previous place (the sensor kept its
+    left/right assignment); entry 1: from the other leg's (the assignment flipped). Each joint's
+    move is N(0, step_cm²) per axis with probability 0.9, else N(0, outlier_cm²).
+    """
+    now = np.ascontiguousarray(cm[LEG_JOINTS], dtype=np.float64)
+    prev = np.ascontiguousarray(previous, dtype=np.float64)
+    return np.asarray(_leg_step_loglik(now, prev, float(step_cm), float(outlier_cm)))
+
+
+@njit(cache=True)
+def _leg_step_loglik(
+    now: FloatArray, prev: FloatArray, step: float, outlier: float
+) -> FloatArray:  # pragma: no cover - compiled
+    out = np.zeros(2)
+    norm_near = np.log(0.9) - 3.0 * np.log(step) - 1.5 * np.log(2.0 * np.pi)
+    norm_far = np.log(0.1) - 3.0 * np.log(outlier) - 1.5 * np.log(2.0 * np.pi)
+    for flip in range(2):
+        for j in range(now.shape[0]):
+            other = j ^ 1 if flip else j  # LEG_JOINTS pairs (left, right) side by side
+            d2 = 0.0
+            for k in range(3):
+                d = now[j, k] - prev[other, k]
+                d2 += d * d
+            a = norm_near - 0.5 * d2 / (step * step)
+            b = norm_far - 0.5 * d2 / (outlier * outlier)
+            top = max(a, b)
+            out[flip] += top + np.log(np.exp(a - top) + np.exp(b - top))
+    return out
+
+
+class LegSwapFilter:
+    """Forward filter of a two-state hidden Markov model: are the sensor's legs swapped?
+
+    State 0: the legs as observed; 1: the sensor swapped left and right knees, ankles and feet.
+    Each frame brings a log-likelihood per state (``unary``: the spatial prior's score of the
+    frame under each hypothesis plus the prior log-odds) and, when the previous frame had legs,
+    the log-likelihood of the raw legs' move with the assignment kept or flipped (``step``): a
+    flip of the raw assignment between frames is a change of state. The state changes with
+    probability ``switch_prob`` per frame.
+    """
+
+    def __init__(self) -> None:
+        self.reset()
+
+    def reset(self) -> None:
+        self.log_alpha = np.array([0.0, np.log(0.1)])
+        self.log_alpha -= np.logaddexp(*self.log_alpha)
+
+    def step(self, unary: FloatArray, step: FloatArray | None, switch_prob: float) -> float:
+        """Advance one frame; returns the posterior probability of the swapped state."""
+        p = min(max(float(switch_prob), 1e-9), 0.5)
+        stay, move = math.log1p(-p), math.log(p)
+        kept = 0.0 if step is None else float(step[0])
+        flip = 0.0 if step is None else float(step[1])
+        a0, a1 = float(self.log_alpha[0]), float(self.log_alpha[1])
+        # to state 0: from 0 (kept assignment) or from 1 (the raw assignment flipped)
+        new0 = float(unary[0]) + _logaddexp(a0 + stay + kept, a1 + move + flip)
+        new1 = float(unary[1]) + _logaddexp(a1 + stay + kept, a0 + move + flip)
+        norm = _logaddexp(new0, new1)
+        self.log_alpha = np.array([new0 - norm, new1 - norm])
+        return math.exp(new1 - norm)
+
+
+def _logaddexp(a: float, b: float) -> float:
+    top = max(a, b)
+    return top + math.log(math.exp(a - top) + math.exp(b - top))
 
 
 CONFIDENCE_SD_CM = 3.0
@@ -397,6 +600,23 @@ def fill_missing(
     return out
 
 
+@dataclass(frozen=True)
+class _Prepared:
+    """One frame taken into the body frame under the chosen leg hypothesis."""
+
+    cm: FloatArray
+    missing: NDArray[np.bool_]
+    states: NDArray[np.integer]
+    filled: FloatArray
+    body: FloatArray
+    yaw: FloatArray
+    root: FloatArray
+    x_n: FloatArray
+    mu: FloatArray
+    var: FloatArray
+    seen: NDArray[np.integer]
+
+
 class PostureCorrector:
     """Stateful Kinect posture correction, one frame at a time (one instance per stream).
 
@@ -422,6 +642,7 @@ class PostureCorrector:
         self._reliability = ReliabilityEstimator(reliability)
         self._lengths = BoneLengthTracker()
         self._out_lengths = BoneLengthTracker()
+        self._swap_filter = LegSwapFilter()
         self.reset()
 
     def reset(self) -> None:
@@ -437,6 +658,9 @@ class PostureCorrector:
         self._prior_sd: FloatArray | None = None
         self._raw_prev: tuple[FloatArray, NDArray[np.bool_]] | None = None
         self._swapped = False
+        self._swap_filter.reset()
+        self._swap_prev: tuple[FloatArray, float] | None = None
+        self.swap_probability = 0.0
 
     def _legs_state(
         self, cm: FloatArray, present: NDArray[np.bool_], states: NDArray[np.integer]
@@ -460,6 +684,100 @@ class PostureCorrector:
     def _restart_motion(self) -> None:
         self._history = []
         self._reliability.forget_motion()
+        self._swap_prev = None
+
+    def _legs_evidence(
+        self,
+        cm: FloatArray,
+        missing: NDArray[np.bool_],
+        states: NDArray[np.integer],
+        timestamp: float,
+    ) -> tuple[bool, _Prepared]:
+        """Decide by evidence whether the sensor swapped the legs (:class:`LegSwapFilter`).
+
+        While the body is turned from the sensor both hypotheses are taken into the body frame
+        (the swap moves no hip or shoulder, so the facing and root are shared) and scored by
+        the spatial prior (:func:`leg_prior_loglik`); facing it, only the frontal log-odds
+        speak against a swap. The raw legs' move since the previous frame
+        (:func:`leg_step_loglik`) links the frames. Returns the decision and the chosen
+        hypothesis's frame, prepared as the correction needs it (its prior prediction is
+        reused).
+        """
+        st = self.settings
+        observed = self._hypothesis(cm, missing, states, None)
+        legs = not missing[LEG_JOINTS].any()
+        view = sensor_direction(observed.yaw, observed.root)
+        turned = float(view[0, 1]) < math.cos(math.radians(st.swap_turned_deg))
+        unary = np.zeros(2)
+        swapped: _Prepared | None = None
+        if legs and turned:
+            swapped = self._hypothesis(cm, missing, states, observed)
+            spread = (st.swap_noise_cm, self.weights.outlier_cm)
+            unary = st.swap_prior_weight * np.array(
+                [leg_prior_loglik(h.mu[0], h.var[0], h.seen, *spread) for h in (observed, swapped)]
+            )
+        if legs and st.swap_sides_nats > 0:
+            sides = legs_sides_cm(cm, ~missing)
+            if sides is not None:
+                margin = st.swap_margin_cm
+                unary[1] -= st.swap_sides_nats * min(max(sides / margin - 1.0, 0.0), 1.0)
+        if not turned:
+            unary[1] -= st.swap_frontal_nats
+        step = None
+        prev = self._swap_prev
+        rate = 1.0
+        if prev is not None and legs:
+            rate = min(max((timestamp - prev[1]) * 30.0, 0.5), 8.0)
+            step = leg_step_loglik(cm, prev[0], st.swap_step_cm * rate)
+        if legs:
+            self._swap_prev = (cm[LEG_JOINTS].copy(), timestamp)
+        switch = 1.0 - (1.0 - st.swap_switch_prob) ** rate
+        self.swap_probability = self._swap_filter.step(unary, step, switch)
+        if self.swap_probability <= 0.5:
+            return False, observed
+        if swapped is None:
+            swapped = self._hypothesis(cm, missing, states, observed)
+        return True, swapped
+
+    def _hypothesis(
+        self,
+        cm: FloatArray,
+        missing: NDArray[np.bool_],
+        states: NDArray[np.integer],
+        observed: _Prepared | None,
+    ) -> _Prepared:
+        """The frame as observed (``observed=None``) or with its legs swapped, in the body
+        frame with the prior's prediction.
+
+        The swapped frame reuses the observed one: the same facing and root, the body frame
+        permuted, and the prior predicted again only for the joints whose features the swap
+        changes (:data:`SWAP_AFFECTED`). Not when a missing root follows the present joints'
+        motion, which the swap permutes, nor with a leg joint missing (carried from the
+        previous output in its own place).
+        """
+        if observed is None:
+            filled = fill_missing(cm, missing, self._last_out_cm)
+            body, yaw, root = to_body(filled[None])
+            seen = prior_states(np.where(missing, 0, states), missing)
+            x_n = retarget(body)
+            mu, var = self.prior.predict(features(x_n, seen[None], sensor_direction(yaw, root)))
+            return _Prepared(cm, missing, states, filled, body, yaw, root, x_n, mu, var, seen)
+        c, m, k = cm[SWAP_ORDER], missing[SWAP_ORDER], states[SWAP_ORDER]
+        rooted = not (missing[skeleton.ROOT] and self._last_out_cm is not None)
+        if not rooted or missing[LEG_JOINTS].any():
+            return self._hypothesis(c, m, k, None)
+        body = observed.body[:, SWAP_ORDER]
+        seen_swapped: NDArray[np.integer] = observed.seen[SWAP_ORDER]
+        x_n = retarget(body)
+        view = sensor_direction(observed.yaw, observed.root)
+        x = features(x_n, seen_swapped[None], view)
+        part_mu, part_var = self.prior.predict_joints(x[:, SWAP_AFFECTED], _SWAP_AFFECTED_KEY)
+        mu, var = observed.mu.copy(), observed.var.copy()
+        mu[:, SWAP_AFFECTED], var[:, SWAP_AFFECTED] = part_mu, part_var
+        filled = observed.filled[SWAP_ORDER]
+        return _Prepared(
+            c, m, k, filled, body, observed.yaw, observed.root, x_n, mu, var, seen_swapped
+        )
 
     def correct_frame(
         self, positions: FloatArray, tracking: NDArray[np.integer] | None, timestamp: float
@@ -504,12 +822,21 @@ class PostureCorrector:
 
         present = ~missing
         cm = np.where(present[:, None], np.nan_to_num(pos) * CM_PER_M, 0.0)
-        unswapped = self.settings.unswap_legs and self._legs_state(cm, present, states)
-        if unswapped:
-            cm[LEG_PAIRS[:, [0, 1]]] = cm[LEG_PAIRS[:, [1, 0]]]
-            states = states.copy()
-            states[LEG_PAIRS[:, [0, 1]]] = states[LEG_PAIRS[:, [1, 0]]]
-        filled = fill_missing(cm, missing, self._last_out_cm)
+        unswapped = False
+        prepared: _Prepared | None = None
+        if self.settings.unswap_legs and self.settings.leg_swap_method == "heuristic":
+            unswapped = self._legs_state(cm, present, states)
+            if unswapped:
+                cm, missing, states = cm[SWAP_ORDER], missing[SWAP_ORDER], states[SWAP_ORDER]
+                present = ~missing
+        elif self.settings.unswap_legs:
+            unswapped, prepared = self._legs_evidence(cm, missing, states, timestamp)
+            cm, missing, states = prepared.cm, prepared.missing, prepared.states
+            present = ~missing
+        if prepared is None:
+            filled = fill_missing(cm, missing, self._last_out_cm)
+        else:
+            filled = prepared.filled
         reference = self._lengths.reference()
         r = self._reliability(filled, present, states, timestamp, reference)
         tracked = present & (states == 2)
@@ -520,15 +847,20 @@ class PostureCorrector:
         self._lengths.update(bone_lengths(filled[None])[0], weight)
         self._length_weight = weight
 
-        body, yaw, root = to_body(filled[None])
+        if prepared is None:
+            body, yaw, root = to_body(filled[None])
+            x_n = retarget(body)
+        else:
+            body, yaw, root, x_n = prepared.body, prepared.yaw, prepared.root, prepared.x_n
         states = np.where(missing, 0, states)
         if self._prev_states is not None:
             back = (states == 2) & (self._prev_states < 2)
             self._since_seen = np.where(back, 0, self._since_seen + 1)
         self._prev_states = states
         self._inlier: FloatArray | None = None
+        predicted = None if prepared is None else (prepared.mu, prepared.var)
         y = self._residual(
-            body, retarget(body), prior_states(states, missing), yaw, root, r, timestamp
+            body, x_n, prior_states(states, missing), yaw, root, r, timestamp, predicted
         )
         m_b = body + y
         if self.settings.length_iterations > 0:
@@ -572,6 +904,7 @@ class PostureCorrector:
         root: FloatArray,
         r: FloatArray,
         timestamp: float,
+        predicted: tuple[FloatArray, FloatArray] | None = None,
     ) -> FloatArray:
         w = self.weights
         st = self.settings
@@ -579,14 +912,24 @@ class PostureCorrector:
         den = np.zeros((1, skeleton.N_JOINTS, 3))
         mu = var = None
         if w.spatial > 0:
-            mu, var = self.prior.predict(features(x_n, states[None], sensor_direction(yaw, root)))
+            if predicted is None:
+                view = sensor_direction(yaw, root)
+                mu, var = self.prior.predict(features(x_n, states[None], view))
+            else:
+                mu, var = predicted
             self._prior_sd = np.sqrt(var[0].mean(axis=1))  # rms over the axes, cm
             a = w.spatial / (2.0 * np.maximum(var, 1e-6))
             num += a * mu
             den += a
         if w.reliability > 0:
             if w.data_term == "mixture" and mu is not None and var is not None:
-                share = inlier_probability(r, mu[0], var[0], w.reliability_unit_cm, w.outlier_cm)
+                prior_r = r
+                if st.tracked_prior_floor > 0:
+                    # A tracked joint another cue vetoed: let the prior's agreement decide.
+                    prior_r = np.where(states == 2, np.maximum(r, st.tracked_prior_floor), r)
+                share = inlier_probability(
+                    prior_r, mu[0], var[0], w.reliability_unit_cm, w.outlier_cm
+                )
                 self._inlier = share
             else:
                 share = r**2

@@ -114,6 +114,7 @@ class SparseGPPrior(Estimator):
         -------
         self
         """
+        self.__dict__.pop("_joint_slices", None)  # predict_joints' copies of the old fit
         n_j = skeleton.N_JOINTS
         if X.ndim != 3 or X.shape[1:] != (n_j, N_FEATURES) or Y.shape != (X.shape[0], n_j, 3):
             raise ValueError(f"X must have shape (n, 20, {N_FEATURES}) and Y shape (n, 20, 3)")
@@ -210,6 +211,39 @@ class SparseGPPrior(Estimator):
             var,
         )
         return np.asarray(mean), np.asarray(var)
+
+    def predict_joints(
+        self, X: FloatArray, joints: tuple[int, ...]
+    ) -> tuple[FloatArray, FloatArray]:
+        """:meth:`predict` for some joints only: ``X`` of shape (n, len(joints), 22) holds
+        those joints' features; the result is :meth:`predict`'s for them, (n, len(joints), 3).
+        """
+        cache: dict[tuple[int, ...], tuple[FloatArray, ...]] = self.__dict__.setdefault(
+            "_joint_slices", {}
+        )
+        if joints not in cache:
+            idx = np.asarray(joints, dtype=np.intp)
+            cache[joints] = tuple(
+                np.ascontiguousarray(a[idx])
+                for a in (
+                    self._scale(),
+                    self.inducing_,
+                    self.signal_var_,
+                    self.alpha_,
+                    self.q_,
+                    self.noise_var_,
+                    self.y_mean_,
+                    self.y_scale_,
+                )
+            )
+        scale, z, s2, alpha, q, noise, y_mean, y_scale = cache[joints]
+        X = np.ascontiguousarray(X / scale, dtype=np.float64)
+        mean = np.empty((X.shape[0], X.shape[1], 3))
+        var = np.empty((X.shape[0], X.shape[1], 3))
+        _predict(
+            X, z, s2, _UNIT[: X.shape[1]], alpha, q, noise, y_mean, y_scale, mean, var
+        )  # fmt: skip
+        return mean, var
 
     def _scale(self) -> FloatArray:
         """Length scales per joint and input, shape (20, n_features) (isotropic: repeated)."""

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -37,8 +37,19 @@ class CorrectionModel:
     def corrector(
         self, weights: EnergyWeights | None = None, settings: CorrectorSettings | None = None
     ) -> PostureCorrector:
-        """A fresh stateful corrector (one per stream)."""
+        """A fresh stateful corrector (one per stream).
+
+        ``settings.unswap_legs=None`` (the default) becomes :meth:`knows_leg_swaps`.
+        """
+        settings = settings or CorrectorSettings()
+        if settings.unswap_legs is None:
+            settings = replace(settings, unswap_legs=self.knows_leg_swaps())
         return PostureCorrector(self.prior, weights or self.weights, self.reliability, settings)
+
+    def knows_leg_swaps(self) -> bool:
+        """Whether the prior was trained on pairs with simulated leg swaps (the ``leg-swap``
+        noise family): only then can it score a swapped leg set as unlikely."""
+        return "leg-swap" in (self.training.get("trained_families") or ())
 
     def save(self, path: str | Path) -> Path:
         meta = {

@@ -24,6 +24,7 @@ import numpy as np
 from worker.correction.corrector import CorrectorSettings, EnergyWeights, PostureCorrector
 from worker.correction.frames import CM_PER_M, missing_mask
 from worker.correction.model import CorrectionModel
+from worker.correction.plausibility import crossed_legs
 from worker.correction.reliability import ReliabilityConfig
 from worker.correction.simulator import SimulatedRecording
 from worker.correction.stats import Recording, bone_length_std, second_difference_norms
@@ -41,6 +42,8 @@ def _with(
         w: EnergyWeights = replace(model.weights, **(weights or {}))
         rel: ReliabilityConfig = replace(model.reliability, **(reliability or {}))
         st = CorrectorSettings(**{"floor_from_input": floor, **(settings or {})})
+        if st.unswap_legs is None:
+            st = replace(st, unswap_legs=model.knows_leg_swaps())
         return PostureCorrector(model.prior, w, rel, st)
 
     return build
@@ -55,6 +58,11 @@ VARIANTS: dict[str, Variant] = {
     "behaviour-cue-off": _with(reliability={"speed_low": 1e9, "speed_high": 2e9}),
     "mixture-u_R=0.4": _with({"reliability_unit_cm": 0.4, "data_term": "mixture"}),
     "floor-rule-off": _with(settings={"floor_from_input": False}),
+    "tracked-prior-floor=0.5": _with(settings={"tracked_prior_floor": 0.5}),
+    "tracked-prior-floor=0.9": _with(settings={"tracked_prior_floor": 0.9}),
+    "unswap-off": _with(settings={"unswap_legs": False}),
+    "unswap-heuristic": _with(settings={"unswap_legs": True, "leg_swap_method": "heuristic"}),
+    "unswap-evidence": _with(settings={"unswap_legs": True, "leg_swap_method": "evidence"}),
 }
 """The variants of the docs' table, each a change of the loaded model's corrector."""
 
@@ -88,12 +96,26 @@ def score_pairs(pairs: Sequence[SimulatedRecording], corrector: PostureCorrector
                 round(float(d_out[part].mean()), 3),
             ]
     result["vetoed_share"] = round(float((rel[tracked] < 0.5).mean()), 4)
+    unswapped = np.concatenate(
+        [r.legs_unswapped for r in runs if r.legs_unswapped is not None] or [np.zeros(0, bool)]
+    )
+    result["legs_unswapped_frames"] = int(unswapped.sum())
+    swapped = np.concatenate(
+        [p.swapped if p.swapped is not None else np.zeros(p.n_frames, bool) for p in pairs]
+    )
+    if swapped.any():
+        from worker.correction.evaluation import leg_swaps_undone
+
+        undone = leg_swaps_undone(raw, out, truth, swapped)
+        result["leg_swaps"] = {k: undone[k] for k in ("frames", "undone_share")}
     return result
 
 
 def score_real(recordings: Sequence[Recording], corrector: PostureCorrector) -> dict[str, Any]:
     """Median bone-length std and jitter median (cm), raw and corrected."""
     before, after, j_raw, j_out = [], [], [], []
+    crossed = [0, 0]
+    frames = unswapped = 0
     for rec in recordings:
         stamps = np.arange(rec.positions.shape[0]) / rec.fps
         out = corrector.correct_sequence(rec.positions, rec.tracking, stamps)
@@ -107,10 +129,29 @@ def score_real(recordings: Sequence[Recording], corrector: PostureCorrector) -> 
             after.append(a)
         j_raw.append(second_difference_norms(raw_cm, present))
         j_out.append(second_difference_norms(out_cm, present))
+        full = np.broadcast_to(live[:, None], present.shape)
+        crossed[0] += int(crossed_legs(raw_cm, present)[live].sum())
+        crossed[1] += int(crossed_legs(out_cm, full)[live].sum())
+        frames += int(live.sum())
+        unswapped += int(out.legs_unswapped.sum()) if out.legs_unswapped is not None else 0
     return {
         "bone_length_std_cm": [round(float(np.median(v)), 4) for v in (before, after)],
         "jitter_median_cm": [round(float(np.median(np.concatenate(v))), 3) for v in (j_raw, j_out)],
+        "crossed_legs_frame_share": [round(c / max(frames, 1), 4) for c in crossed],
+        "legs_unswapped_frames": unswapped,
     }
+
+
+def leg_swap_inputs(shared: Path) -> list[SimulatedRecording]:
+    """The data tier's evaluation clips and cameras with ``leg-swap`` forced (other axes from
+    every family)."""
+    from worker.correction.noise.families import parse_weights, simulate_family_pairs
+    from worker.correction.split import EVAL_CAMERAS, bandai_split
+
+    held = bandai_split(shared / "bandai-namco")["eval"][::4]
+    return simulate_family_pairs(
+        held, EVAL_CAMERAS, weights=parse_weights(["all"]), force="leg-swap", seed=9000
+    )
 
 
 def data_tier_inputs(
@@ -152,6 +193,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     args = parser.parse_args(argv)
     model = CorrectionModel.load(args.model)
     current, family, recordings = data_tier_inputs(args.shared)
+    swaps = leg_swap_inputs(args.shared)
     for name in args.variant or list(VARIANTS):
         build = VARIANTS[name]
         floor = not args.no_floor_rule
@@ -159,6 +201,7 @@ def main(argv: Sequence[str] | None = None) -> None:
             "variant": name,
             "current": score_pairs(current, build(model, floor)),
             "silhouette": score_pairs(family, build(model, floor)),
+            "leg-swap": score_pairs(swaps, build(model, floor)),
             "real": score_real(recordings, build(model, floor)),
         }
         print(json.dumps(line), flush=True)

@@ -285,3 +285,27 @@ def test_no_corrected_foot_ends_below_the_lowest_foot_the_sensor_saw(
     gaps_off = [lowest_gap(CorrectorSettings(floor_from_input=False), p) for p in train_pairs]
     assert min(gaps_on) >= -1e-9
     assert min(gaps_off) < -0.005  # without the rule some foot is put more than 5 mm lower
+
+
+def test_a_tracked_prior_floor_keeps_vetoed_tracked_joints_in_the_mixture(
+    small_model: CorrectionModel, train_pairs: list[SimulatedRecording]
+) -> None:
+    assert small_model.weights.data_term == "mixture"
+    assert CorrectorSettings().tracked_prior_floor == 0.0
+    pair = train_pairs[1]
+    floor = small_model.corrector(settings=CorrectorSettings(tracked_prior_floor=1.0))
+    plain = small_model.corrector()
+    vetoed = 0
+    for t in range(pair.n_frames):
+        a = floor.correct_frame(pair.kinect[t], pair.tracking[t], pair.timestamps[t])
+        plain.correct_frame(pair.kinect[t], pair.tracking[t], pair.timestamps[t])
+        if a.status != "corrected" or floor._inlier is None or plain._inlier is None:
+            continue
+        tracked = (pair.tracking[t] == 2) & ~missing_mask(
+            pair.kinect[t][None], pair.tracking[t][None]
+        )[0]
+        # Prior probability 1 of a good observation: every tracked joint is trusted fully.
+        np.testing.assert_allclose(floor._inlier[tracked], 1.0)
+        vetoed += int((a.reliability[tracked] < 0.5).sum())
+        assert (plain._inlier[tracked & (a.reliability < 0.5)] < 1.0).all()
+    assert vetoed > 0

@@ -74,6 +74,9 @@ def test_the_held_out_family_was_never_trained_on_and_is_corrected(lofo: dict[st
     # Do no harm on the held-out family: visible tracked joints within raw + 2 % (2.863 → 2.852
     # cm measured). Visible inferred ones are not (6.04 → 6.60): not asserted.
     assert family["targets"]["visible_tracked_le_raw_plus_2pct"], family["error_cm_visible_tracked"]
+    # The family mix swaps legs in some captures (``leg-swap``, trained on): the evidence
+    # filter is on for this model and undoes them (94 of 94 frames measured; off: 13.8 %).
+    assert family["leg_swaps"]["target_undone_ge_90pct"], family["leg_swaps"]
 
 
 def test_the_current_simulator_is_still_corrected(lofo: dict[str, Any]) -> None:
@@ -98,3 +101,4 @@ def test_real_recordings_checks_before_and_after(lofo: dict[str, Any]) -> None:
     for key in ("joint_angle_violation_share", "floor_penetration_frame_share"):
         assert set(real[key]) == {"kinect", "corrected"}
     assert real["crossed_legs_frame_share"]["kinect"] is not None
+    assert real["legs_unswapped_frames"] >= 0
