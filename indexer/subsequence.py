@@ -7,19 +7,18 @@ its own (``scales`` × the query's length), starting every ``hop_s`` seconds. A 
 spans the clip. The stretches of one clip that overlap are merged into the best of them (its
 start, end and score; ``merged`` counts the others), so that one moment yields one hit.
 
-Large libraries first pick the stretches that DTW compares. A whole-body query scores every
-stretch of the exhaustive scan by a segment cost (:meth:`StretchSearch.candidates`): the
-squared distance of the stretch's segment means (read from running sums of the stored codes)
-to the query's, the query turned to the stretch's facing bin and the stretch's stance centred
-on itself, as the DTW does; a coarse cost (4 segments, 8 leading codes) over every stretch, a
-fine one (12 segments, every code) over the ``coarse_pool`` best, then DTW of the ``pool``
-best. A body-part query (its first-stage transform) picks regions instead: every clip is cut
-into overlapping windows of a few fixed lengths (:class:`Windowing`, recorded beside the
-bundle in ``subsequence.json`` + ``subsequence.npz`` by ``mocap index build --subsequence``,
-or computed from the stored sequences when that file is missing or stale), each window gets a
-fixed-length embedding, and only the stretches around the windows nearest the query's
-embedding are compared by DTW. A library of at most ``exact_up_to_frames`` frames is scanned
-whole.
+Large libraries first pick the stretches that DTW compares. Every stretch of the exhaustive
+scan gets a segment cost (:meth:`StretchSearch.candidates`): the squared distance of the
+stretch's segment means (read from running sums of the stored codes) to the query's, the query
+turned to the stretch's facing bin and the stretch's stance centred on itself, as the DTW does;
+a coarse cost (4 segments, 8 leading codes) over every stretch, a fine one (12 segments, every
+code) over the ``coarse_pool`` best, then DTW of the ``pool`` best. A body-part query's costs
+are of the codes times the part's metric (the DTW's step cost on the part), turned to their
+principal axes (:meth:`StretchSearch.part_transform`). A library of at most
+``exact_up_to_frames`` frames is scanned whole. (The windows of :class:`Windowing`, recorded
+beside the bundle in ``subsequence.json`` + ``subsequence.npz`` by ``mocap index build
+--subsequence``, and :meth:`StretchSearch.regions` were the body-part first stage before: no
+longer used by :meth:`StretchSearch.search`.)
 """
 
 from __future__ import annotations
@@ -61,6 +60,8 @@ SIDECAR_VERSION = 1
 _GATED = 1e6
 FINE_SEGMENTS = 12
 """Segment means of the fine first-stage cost (every code)."""
+PART_STAGES = 2
+"""Body parts whose segment-cost stages a searcher keeps (≈ 0.4 kB per frame each)."""
 
 
 class ExtendedSteps(Protocol):
@@ -90,18 +91,19 @@ class SubsequenceParams:
         Clips at most this many times the query's length are compared whole.
     exact_up_to_frames : int
         Libraries of at most this many sequence frames (15 fps: 100,000 ≈ 1.9 h) are scanned
-        whole; larger ones go through the windows' first stage.
+        whole; larger ones go through the segment costs' first stage.
     regions : int
-        Windows of the first stage whose neighbourhoods are compared by DTW.
+        Windows of :meth:`StretchSearch.regions` whose neighbourhoods it returns (no longer
+        used by search).
     region_margin : float
         The neighbourhood of a window: its span widened on each side by this many times the
         longest stretch compared.
     coarse_pool : int
-        First stage of a whole-body query on a large library (instead of the windows): every
-        stretch gets a coarse segment cost (:data:`COARSE_SEGMENTS` segment means of its
-        first :data:`COARSE_DIMS` codes against the query's, turned to its facing and centred
-        on its stance); the ``coarse_pool`` best get a fine one (:data:`FINE_SEGMENTS`
-        segments, every code).
+        First stage of a query on a large library (a body part's on its codes, see
+        :meth:`StretchSearch.part_transform`): every stretch gets a coarse segment cost
+        (:data:`COARSE_SEGMENTS` segment means of its first :data:`COARSE_DIMS` codes against
+        the query's, turned to its facing and centred on its stance); the ``coarse_pool``
+        best get a fine one (:data:`FINE_SEGMENTS` segments, every code).
     pool : int
         The stretches of the best fine segment costs compared by DTW.
     facing_bin_deg : float or None
@@ -119,6 +121,23 @@ class SubsequenceParams:
     extend : float
         Widen each hit over the overlapping stretches that score within ``1 + extend`` times
         its own score (:func:`merge_hits`).
+    plateau : float
+        Rank later a hit on a broad plateau of near-equal stretches (idle or generic periodic
+        motion, where the query matches everywhere about as well): the best
+        ``plateau_candidates`` hits are re-ranked by ``score · (1 + plateau · ln(1 + x))``,
+        x the share (%) of the hit's neighbourhood scoring within ``1 + plateau_within`` times
+        its score (:func:`plateau_share`). The neighbourhood is every stretch of the scan's
+        grid (its starts and lengths) that overlaps the hit, the hit itself left out, scored
+        by DTW whether or not the first stage kept it, so x means the same for a scanned and
+        a staged library. 0: off. Hits compared whole have no neighbourhood (x = 0).
+    plateau_within : float
+    plateau_candidates : int
+    consensus : float
+        Move each hit's start and end to the median start and end of its neighbourhood's
+        stretches (the hit among them) that score within ``1 + consensus`` times its score
+        and overlap it with IoU ≥ ``consensus_iou`` (over a periodic action the DTW cost is
+        flat, so the best start alone is arbitrary). 0: off.
+    consensus_iou : float
     """
 
     scales: tuple[float, ...] = (0.7, 0.85, 1.0, 1.2, 1.45)
@@ -134,6 +153,11 @@ class SubsequenceParams:
     centre_stretches: bool = True
     refine: bool = False
     extend: float = 0.0
+    plateau: float = 0.12
+    plateau_within: float = 0.2
+    plateau_candidates: int = 12
+    consensus: float = 0.02
+    consensus_iou: float = 0.3
 
     def validate(self) -> None:
         if not self.scales or any(not (0.1 <= s <= 10.0) for s in self.scales):
@@ -144,6 +168,10 @@ class SubsequenceParams:
             raise ValueError(f"whole_ratio ≥ 1, regions ≥ 1, exact_up_to_frames ≥ 0: {self}")
         if self.pool < 1 or self.coarse_pool < self.pool:
             raise ValueError(f"pool ≥ 1 and coarse_pool ≥ pool: {self}")
+        if self.plateau < 0 or self.plateau_within < 0 or self.plateau_candidates < 1:
+            raise ValueError(f"plateau ≥ 0, plateau_within ≥ 0, plateau_candidates ≥ 1: {self}")
+        if self.consensus < 0 or not (0.0 <= self.consensus_iou <= 1.0):
+            raise ValueError(f"consensus ≥ 0 and consensus_iou in [0, 1]: {self}")
 
 
 @dataclass(frozen=True)
@@ -469,6 +497,8 @@ class StretchSearch:
         self._sums: tuple[FloatArray, IntArray, FloatArray] | None = None
         self._groups: dict[int, _WindowGroup] = {}
         self._stages: tuple[SegmentStage, SegmentStage] | None = None
+        self._part_stages: dict[bytes, tuple[FloatArray, SegmentStage, SegmentStage]] = {}
+        self._facing_stage: tuple[FloatArray, FloatArray] | None = None
 
     def centring(self) -> tuple[FloatArray, IntArray, FloatArray, FloatArray] | None:
         """The kernel's centring arguments, or None when stretches are not centred."""
@@ -505,20 +535,63 @@ class StretchSearch:
             self._facing[row] = cached
         return cached
 
-    def segment_stages(self) -> tuple[SegmentStage, SegmentStage]:
+    def segment_stages(
+        self, root: FloatArray | None = None
+    ) -> tuple[SegmentStage, SegmentStage, FloatArray | None]:
         """The running sums the coarse and the fine segment costs read (built on first use,
-        kept)."""
-        if self._stages is None:
-            if self._sums is None:
-                self._sums = running_sums(self.store.flat, self.store.offsets, self.store.dims)
-            sums, sum_offsets, means = self._sums
-            centring = self.centring()
-            if centring is not None:
-                centre = centring[3]
-                centred = np.ascontiguousarray(sums @ centre, dtype=np.float32)
-                centred_means = np.ascontiguousarray(means @ centre)
-            else:
-                centred, centred_means = np.zeros((0, 0), np.float32), np.zeros((0, 0))
+        kept), and the codes' transform they are of (None: the codes themselves).
+
+        ``root``: a body part's metric S (:func:`indexer.weighted_steps.body_metric`, the DTW's
+        step cost on the part is ‖(a − b) S‖² at full reliability): the stages of the codes
+        turned by :meth:`part_transform` (kept for the last :data:`PART_STAGES` parts).
+        """
+        if root is None:
+            if self._stages is None:
+                self._stages = self._build_stages(None)
+            return (*self._stages, None)
+        key = np.ascontiguousarray(root, dtype=np.float64).tobytes()
+        cached = self._part_stages.pop(key, None)
+        if cached is None:
+            transform = self.part_transform(root)
+            cached = (transform, *self._build_stages(transform))
+        self._part_stages[key] = cached  # the most recent last
+        while len(self._part_stages) > PART_STAGES:
+            self._part_stages.pop(next(iter(self._part_stages)))
+        transform, coarse, fine = cached
+        return coarse, fine, transform
+
+    def part_transform(self, root: FloatArray) -> FloatArray:
+        """T (k, u) with ‖(a − b) T‖ = ‖(a − b) S‖ for codes a, b (S = ``root``): S turned to
+        the principal axes of the library's codes under S, most variance first (the coarse
+        cost's leading codes then carry most of the part's cost), axes without variance
+        dropped, zero columns added up to :data:`COARSE_DIMS`."""
+        codes = np.asarray(self.store.flat, dtype=np.float64).reshape(-1, self.store.dims)
+        z = codes @ np.asarray(root, dtype=np.float64)
+        z -= z.mean(axis=0) if z.shape[0] else 0.0
+        values, vectors = np.linalg.eigh(z.T @ z / max(z.shape[0], 1))
+        order = np.argsort(values)[::-1]
+        top = float(values[order[0]]) if values.size else 0.0
+        keep = order[values[order] > 1e-12 * top] if top > 0 else order[:0]
+        transform = np.asarray(root, dtype=np.float64) @ vectors[:, keep]
+        if transform.shape[1] < COARSE_DIMS:
+            pad = np.zeros((transform.shape[0], COARSE_DIMS - transform.shape[1]))
+            transform = np.concatenate([transform, pad], axis=1)
+        out: FloatArray = np.ascontiguousarray(transform)
+        return out
+
+    def _build_stages(self, transform: FloatArray | None) -> tuple[SegmentStage, SegmentStage]:
+        """The coarse and fine stages of the codes, or of the codes @ ``transform``."""
+        if self._sums is None:
+            self._sums = running_sums(self.store.flat, self.store.offsets, self.store.dims)
+        sums, sum_offsets, means = self._sums
+        centring = self.centring()
+        if centring is not None:
+            centre = centring[3] if transform is None else centring[3] @ transform
+            centred = np.ascontiguousarray(sums @ centre, dtype=np.float32)
+            centred_means = np.ascontiguousarray(means @ centre)
+        else:
+            centred, centred_means = np.zeros((0, 0), np.float32), np.zeros((0, 0))
+        if self._facing_stage is None:
             cos_sums = np.zeros(sums.shape[0])
             sin_sums = np.zeros(sums.shape[0])
             if self.decode is not None and (self.params.facing_bin_deg or 0.0) > 0:
@@ -527,18 +600,27 @@ class StretchSearch:
                     at = int(sum_offsets[r])
                     cos_sums[at : at + csum.shape[0]] = csum.real
                     sin_sums[at : at + csum.shape[0]] = csum.imag
-            fine = SegmentStage(sums, sum_offsets, centred, centred_means, cos_sums, sin_sums)
-            self._stages = (fine.leading(COARSE_DIMS), fine)
-        return self._stages
+            self._facing_stage = (cos_sums, sin_sums)
+        cos_sums, sin_sums = self._facing_stage
+        turned = sums if transform is None else np.ascontiguousarray(sums @ transform)
+        fine = SegmentStage(turned, sum_offsets, centred, centred_means, cos_sums, sin_sums)
+        return fine.leading(COARSE_DIMS), fine
 
     def candidates(
-        self, query: NDArray[Any], rows: IntArray, facing: FacingQuery | None = None
+        self,
+        query: NDArray[Any],
+        rows: IntArray,
+        facing: FacingQuery | None = None,
+        root: FloatArray | None = None,
     ) -> tuple[IntArray, IntArray, IntArray, NDArray[np.bool_]]:
-        """First stage of a whole-body query: the stretches (rows, starts, lengths, whole)
-        that DTW compares (:attr:`SubsequenceParams.coarse_pool`), in the scan's order.
+        """First stage of a large library: the stretches (rows, starts, lengths, whole) that
+        DTW compares (:attr:`SubsequenceParams.coarse_pool`), in the scan's order.
 
         The stretches are those of the exhaustive scan (the same starts and lengths), so the
         DTW distances are those it would compute; clips compared whole are always kept.
+        ``root``: a body part's metric S: the segment costs are of the codes @ S (turned by
+        :meth:`part_transform`), the part's cost as the DTW weighs it (the query's reliability
+        aside).
         """
         n = query.shape[0]
         tasks, whole = self.tasks(n, rows, None)
@@ -546,7 +628,7 @@ class StretchSearch:
         tasks = tasks[~whole]
         counts = (tasks[:, 3] - tasks[:, 2]) // tasks[:, 4] + 1
         offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-        coarse_stage, fine_stage = self.segment_stages()
+        coarse_stage, fine_stage, transform = self.segment_stages(root)
         bin_deg = self.params.facing_bin_deg or 0.0
         bin_rad = math.radians(bin_deg)
         half = round(math.pi / bin_rad) if (facing is not None and bin_deg > 0) else 0
@@ -557,7 +639,8 @@ class StretchSearch:
         yaw = facing.yaw if facing is not None else 0.0
 
         def means(segments: int) -> FloatArray:
-            return np.stack([segment_means(t, segments) for t in turned])
+            out = np.stack([segment_means(t, segments) for t in turned])
+            return out if transform is None else out @ transform
 
         coarse = coarse_stage.scores(
             means(COARSE_SEGMENTS), yaw, bin_rad, n, COARSE_DIMS, tasks=tasks, task_offsets=offsets
@@ -574,7 +657,7 @@ class StretchSearch:
         # no more segments than the shortest stretch has frames
         segments = max(1, min(FINE_SEGMENTS, int(m.min()) if m.size else FINE_SEGMENTS))
         fine = fine_stage.scores(
-            means(segments), yaw, bin_rad, n, self.store.dims, stretches=(r, s, m)
+            means(segments), yaw, bin_rad, n, fine_stage.sums.shape[1], stretches=(r, s, m)
         )
         best = np.sort(np.argsort(fine, kind="stable")[: self.params.pool])
         no = np.zeros(best.shape[0], dtype=bool)
@@ -733,7 +816,8 @@ class StretchSearch:
         """The ``k`` best stretches (merged per clip) of ``rows`` (all when None), best first.
 
         ``steps``: a weighted step cost (the query's reliability or a body part); ``root``: the
-        body part's first-stage transform; ``facing``: turn the query to each stretch's facing
+        body part's metric (:func:`indexer.weighted_steps.body_metric`), which the first
+        stage's segment costs use; ``facing``: turn the query to each stretch's facing
         (:class:`FacingQuery`), in bins of ``facing_bin_deg``; ``exhaustive``: scan every
         stretch whatever the library's size (no first stage); ``timings``: filled with
         ``select_ms`` (the first stage, if any, and the stretches' facing), ``dtw_ms`` and
@@ -745,15 +829,13 @@ class StretchSearch:
         if rows is None:
             rows = np.arange(len(self.store), dtype=np.int64)
         staged = not exhaustive and int(self.sizes[rows].sum()) > self.params.exact_up_to_frames
-        if staged and root is None:
-            # whole body: segment costs of every stretch, DTW of the best
-            srows, starts, lengths, swhole = self.candidates(q, rows, facing)
+        if staged:
+            # segment costs of every stretch (on the part's codes: ``root``), DTW of the best
+            srows, starts, lengths, swhole = self.candidates(q, rows, facing, root)
             if srows.shape[0] == 0:
                 return []
         else:
-            # a body part (its first-stage transform): the windows' regions
-            regions = self.regions(q, rows, root, facing) if staged else None
-            tasks, whole = self.tasks(n, rows, regions)
+            tasks, whole = self.tasks(n, rows, None)
             if tasks.shape[0] == 0:
                 return []
             counts = (tasks[:, 3] - tasks[:, 2]) // tasks[:, 4] + 1
@@ -773,10 +855,120 @@ class StretchSearch:
         # the duration gate of whole-clip ranking: clips over 3× shorter rank after all others
         gated = swhole & (lengths * 3 < n)
         scores = dist + np.where(gated, _GATED, 0.0)
-        hits = merge_hits(srows, starts, lengths, scores, swhole, k, self.params.extend)
-        if self.params.refine:
+        p = self.params
+        wide = max(k, p.plateau_candidates) if p.plateau > 0 else k
+        hits = merge_hits(srows, starts, lengths, scores, swhole, wide, p.extend)
+        if p.plateau > 0 or p.consensus > 0:
+            hits = self.settle(q, hits, k, (srows, starts, lengths, scores), steps, facing)
+        if p.refine:
             hits = self.refine(q, hits, steps, facing)
         return hits
+
+    def neighbourhoods(
+        self,
+        query: FloatArray,
+        hits: Sequence[StretchHit],
+        known: tuple[IntArray, IntArray, IntArray, FloatArray],
+        steps: ExtendedSteps | None,
+        facing: FacingQuery | None,
+    ) -> list[tuple[IntArray, IntArray, FloatArray]]:
+        """Per hit, the stretches of the scan's grid (starts every hop from 0, the scales'
+        lengths) that overlap it, its own stretch among them: (starts, lengths, scores).
+
+        Scores come from ``known`` (rows, starts, lengths, scores of the stretches already
+        compared) where it has them, the rest by one DTW batch: the same sets and scores
+        whether the search scanned every stretch or a first stage's pool (whole clips: empty).
+        """
+        n = query.shape[0]
+        hop = max(1, round(self.params.hop_s * self.fps))
+        sizes = sorted({max(2, round(s * n)) for s in self.params.scales})
+        base = max(sizes) + 1
+        rows, starts, lengths, scores = known
+        grids: list[tuple[IntArray, IntArray, FloatArray]] = []
+        for hit in hits:
+            gs_list: list[int] = []
+            gl_list: list[int] = []
+            if not hit.whole:
+                m, end = int(self.sizes[hit.row]), hit.start + hit.length
+                for length in sizes:
+                    first = max(0, -(-(hit.start - length + 1) // hop)) * hop
+                    for s in range(first, min(end, m - length + 1), hop):
+                        gs_list.append(s)
+                        gl_list.append(length)
+            gs = np.asarray(gs_list, dtype=np.int64)
+            gl = np.asarray(gl_list, dtype=np.int64)
+            out = np.full(gs.shape[0], np.nan)
+            if gs.size:
+                end = hit.start + hit.length
+                near = np.flatnonzero(
+                    (rows == hit.row) & (starts < end) & (starts + lengths > hit.start)
+                )
+                key = gs * base + gl
+                known_key = starts[near] * base + lengths[near]
+                order = np.argsort(known_key, kind="stable")
+                at = np.searchsorted(known_key[order], key)
+                found = at < order.shape[0]
+                found[found] = known_key[order[at[found]]] == key[found]
+                out[found] = scores[near[order[at[found]]]]
+            grids.append((gs, gl, out))
+        # the missing stretches of every hit, each once, in one DTW batch
+        keys = [
+            (np.full(int(np.isnan(d).sum()), h.row, dtype=np.int64), s[np.isnan(d)], m[np.isnan(d)])
+            for h, (s, m, d) in zip(hits, grids, strict=True)
+        ]
+        if sum(r.size for r, _, _ in keys):
+            br = np.concatenate([k[0] for k in keys])
+            bs = np.concatenate([k[1] for k in keys])
+            bm = np.concatenate([k[2] for k in keys])
+            flat = (br * (int(self.sizes.max()) + 1) + bs) * base + bm
+            _, once, back = np.unique(flat, return_index=True, return_inverse=True)
+            ur, us, um = br[once], bs[once], bm[once]
+            bins = self.facing_bins(ur, us, um, facing)
+            d = self.distances(query, ur, us, um, bins, steps, facing)[back.ravel()]
+            done = 0
+            for _, _, out in grids:
+                miss = np.isnan(out)
+                out[miss] = d[done : done + int(miss.sum())]
+                done += int(miss.sum())
+        return grids
+
+    def settle(
+        self,
+        query: FloatArray,
+        hits: list[StretchHit],
+        k: int,
+        known: tuple[IntArray, IntArray, IntArray, FloatArray],
+        steps: ExtendedSteps | None,
+        facing: FacingQuery | None,
+    ) -> list[StretchHit]:
+        """The ``k`` best of ``hits`` after the plateau re-ranking and the boundary consensus
+        (:attr:`SubsequenceParams.plateau`, :attr:`SubsequenceParams.consensus`)."""
+        p = self.params
+        around = self.neighbourhoods(query, hits, known, steps, facing)
+        if p.plateau > 0:
+            ranked = [
+                h.score * (1.0 + p.plateau * math.log1p(plateau_share(h, *a, p.plateau_within)))
+                for h, a in zip(hits, around, strict=True)
+            ]
+            order = np.argsort(np.asarray(ranked), kind="stable")[:k].tolist()
+        else:
+            order = list(range(min(k, len(hits))))
+        out = [hits[i] for i in order]
+        if p.consensus <= 0:
+            return out
+        for j, i in enumerate(order):
+            h = out[j]
+            if h.whole:
+                continue
+            # only stretches clear of the other hits of its row (as moved so far): the hits
+            # stay separate moments
+            s, m, d = around[i]
+            clear = np.ones(s.shape[0], dtype=bool)
+            for o in out:
+                if o is not h and o.row == h.row:
+                    clear &= (s >= o.start + o.length) | (s + m <= o.start)
+            out[j] = consensus_bounds(h, s[clear], m[clear], d[clear], p.consensus, p.consensus_iou)
+        return out
 
     def facing_bins(
         self, rows: IntArray, starts: IntArray, lengths: IntArray, facing: FacingQuery | None
@@ -948,6 +1140,40 @@ def merge_hits(
         StretchHit(h.row, ends[j][0], ends[j][1] - ends[j][0], h.score, h.whole, m)
         for j, (h, m) in enumerate(zip(kept, merged, strict=True))
     ]
+
+
+def plateau_share(
+    hit: StretchHit, starts: IntArray, lengths: IntArray, scores: FloatArray, within: float
+) -> float:
+    """The share (%) of a hit's neighbourhood (:meth:`StretchSearch.neighbourhood`), its own
+    stretch left out, that scores within ``1 + within`` times the hit's score (0 if empty)."""
+    other = ~((starts == hit.start) & (lengths == hit.length))
+    if not other.any():
+        return 0.0
+    return 100.0 * float(np.mean(scores[other] <= (1.0 + within) * hit.score))
+
+
+def consensus_bounds(
+    hit: StretchHit,
+    starts: IntArray,
+    lengths: IntArray,
+    scores: FloatArray,
+    within: float,
+    min_iou: float,
+) -> StretchHit:
+    """``hit`` with the median start and end of the neighbourhood's stretches scoring within
+    ``1 + within`` times its score and overlapping it with IoU ≥ ``min_iou`` (its score and
+    row kept; unchanged when none qualifies)."""
+    ends = starts + lengths
+    a, b = hit.start, hit.start + hit.length
+    inter = np.clip(np.minimum(ends, b) - np.maximum(starts, a), 0, None)
+    union = np.maximum(ends, b) - np.minimum(starts, a)
+    near = (inter >= min_iou * union) & (scores <= (1.0 + within) * hit.score)
+    if not near.any():
+        return hit
+    first = round(float(np.median(starts[near])))
+    last = round(float(np.median(ends[near])))
+    return StretchHit(hit.row, first, max(2, last - first), hit.score, hit.whole, hit.merged)
 
 
 def open_end_hits(

@@ -77,11 +77,14 @@ def bench_subsequence(
     params: SubsequenceParams | None = None,
     exhaustive: bool = True,
     progress: bool = True,
+    body: str | None = None,
 ) -> dict[str, Any]:
     """Grow the index's takes to ``hours``, then time the default subsequence search of
     ``n_queries`` real queries against the exhaustive scan, in one process.
 
-    ``params``: the searcher's settings (default :class:`SubsequenceParams`).
+    ``params``: the searcher's settings (default :class:`SubsequenceParams`); ``body``: match
+    a part of the body only (:func:`indexer.body.parse_body`: ``"arms"``, ``"right-arm"``, …),
+    the exhaustive reference on the same part.
     """
     if not queries:
         raise ValueError("no query files")
@@ -110,7 +113,7 @@ def bench_subsequence(
         picked = [queries[i] for i in rng.permutation(len(queries))[:n_queries]]
         motions = [middle(load_clip(p).motion, query_s) for p in picked]
         t0 = time.perf_counter()
-        library.search(motions[0], k=k, subsequence=True)
+        library.search(motions[0], k=k, subsequence=True, body=body)
         first_query_s = time.perf_counter() - t0
         rss["after_first_query"] = _rss_mb()
         times: dict[str, list[float]] = {
@@ -129,10 +132,10 @@ def bench_subsequence(
         exact: list[float] = []
         score_ratio: list[float] = []
         if exhaustive:  # compile the exhaustive path's shapes outside the timings
-            library.search(motions[0], k=k, subsequence=True, method="band-dtw")
+            library.search(motions[0], k=k, subsequence=True, method="band-dtw", body=body)
         for motion in progress_bar(motions, "queries", enabled=progress):
             t1 = time.perf_counter()
-            found, timings = library.search(motion, k=k, subsequence=True)
+            found, timings = library.search(motion, k=k, subsequence=True, body=body)
             times["default"].append((time.perf_counter() - t1) * 1e3)
             times["encode"].append(timings["encode_ms"])
             times["first"].append(timings.get("stretch_select_ms", 0.0))
@@ -141,7 +144,9 @@ def bench_subsequence(
             if not exhaustive:
                 continue
             t2 = time.perf_counter()
-            reference, scan = library.search(motion, k=k, subsequence=True, method="band-dtw")
+            reference, scan = library.search(
+                motion, k=k, subsequence=True, method="band-dtw", body=body
+            )
             times["exhaustive"].append((time.perf_counter() - t2) * 1e3)
             times["exhaustive_stretches"].append(scan.get("stretches_compared", 0.0))
             recall.append(hit_recall(found, reference))
@@ -174,6 +179,7 @@ def bench_subsequence(
         "queries": len(motions),
         "query_s": round(float(np.median([(m.n_frames - 1) / m.fps for m in motions])), 2),
         "k": k,
+        "body": body or "whole",
         "parameters": {**dataclasses.asdict(used), "scales": list(used.scales)},
         "default": {
             **_stats(times["default"]),

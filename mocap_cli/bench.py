@@ -127,6 +127,10 @@ def subsequence(
     exhaustive: Annotated[
         bool, typer.Option(help="Also scan every stretch: the recall reference")
     ] = True,
+    body: Annotated[
+        str | None,
+        typer.Option(help="Match a part of the body only (arms, right-arm, …), the reference too"),
+    ] = None,
     seed: Annotated[int, typer.Option(min=0)] = 0,
     as_json: JsonOnlyOption = True,
 ) -> None:
@@ -155,9 +159,12 @@ def subsequence(
         params = dataclasses.replace(params, pool=pool)
     if coarse_pool is not None:
         params = dataclasses.replace(params, coarse_pool=coarse_pool)
+    from indexer.body import BodyError, parse_body
+
     try:
         params.validate()
-    except ValueError as exc:
+        parse_body(body)  # a bad part fails before the library is grown
+    except (ValueError, BodyError) as exc:
         err_console.print(f"[red]{exc}[/red]")
         raise typer.Exit(2) from exc
     result = bench_subsequence(
@@ -169,6 +176,7 @@ def subsequence(
         seed=seed,
         params=params,
         exhaustive=exhaustive,
+        body=body,
     )
     sys.stdout.write(json.dumps(result, indent=2 if as_json else None) + "\n")
 

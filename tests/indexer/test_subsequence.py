@@ -16,9 +16,12 @@ from indexer.library_index import LibraryIndex, load_clip
 from indexer.sequences import SequenceEncoder
 from indexer.subsequence import (
     SIDECAR_JSON,
+    StretchHit,
     StretchSearch,
     SubsequenceParams,
+    consensus_bounds,
     merge_hits,
+    plateau_share,
     read_sidecar,
     rotate_motion,
     stance_centre,
@@ -258,10 +261,10 @@ def test_a_turnable_query_is_the_turned_motion_encoded(take: Take) -> None:
 
 
 def test_the_first_stages_find_a_turned_wave(take: Take) -> None:
-    """Forced on (no frame limit) with small pools: the segment costs (whole body) and the
-    windows (a body part's transform) compare the query turned to each stretch's or window's
-    facing and centred on its stance, so the turned wave is still found, with the score of
-    the exhaustive scan, after DTW of a few stretches only."""
+    """Forced on (no frame limit) with small pools: the segment costs (of the whole body, and
+    of a body part's transform) compare the query turned to each stretch's facing and centred
+    on its stance, so the turned wave is still found, with the score of the exhaustive scan,
+    after DTW of a few stretches only."""
     from indexer.subsequence import FacingQuery, TurnableQuery, mean_facing
 
     query = rotate_motion(take.other_wave, float(np.radians(60.0)))
@@ -275,15 +278,15 @@ def test_the_first_stages_find_a_turned_wave(take: Take) -> None:
     assert iou(_seconds(take, hit.start, hit.length), take.wave) >= 0.5
     assert hit.score == pytest.approx(exhaustive.score, rel=1e-6)
     assert timings["stretches_compared"] == 20
-    # a body part's first stage: the windows nearest the query
+    # a body part's first stage: the segment costs of the codes @ root
     facing = FacingQuery(mean_facing(query), TurnableQuery(take.encoder, query).sequence)
     sequence = take.encoder.sequence(query)
     root = np.eye(sequence.shape[1])
-    windows: dict[str, float] = {}
-    (part,) = searcher.search(sequence, 1, root=root, facing=facing, timings=windows)
+    pooled: dict[str, float] = {}
+    (part,) = searcher.search(sequence, 1, root=root, facing=facing, timings=pooled)
     assert iou(_seconds(take, part.start, part.length), take.wave) >= 0.5
     assert part.score == pytest.approx(exhaustive.score, rel=1e-6)
-    assert 0 < windows["stretches_compared"] < take.frames
+    assert pooled["stretches_compared"] == 20
 
 
 def test_segment_costs_are_those_of_the_stretches_segment_means() -> None:
@@ -356,3 +359,171 @@ def test_a_hit_widens_over_the_stretches_that_match_nearly_as_well() -> None:
     # covered; 36–46 (2.1, within 10 % of 2.0) widens the second hit after k were found
     assert [(h.start, h.length) for h in wide] == [(10, 14), (30, 16)]
     assert [h.merged for h in wide] == [2, 1]
+
+
+def test_the_plateau_share_and_the_boundary_consensus() -> None:
+    hit = StretchHit(0, 10, 10, 1.0)
+    starts = np.array([10, 7, 13, 16, 4, 10])
+    lengths = np.array([10, 10, 10, 10, 10, 14])
+    scores = np.array([1.0, 1.01, 1.15, 1.5, 1.0, 1.02])
+    # the hit's own stretch left out: 7, 13 (1.15 ≤ 1.2), 4 and 10+14 within 20 %, 16 not
+    assert plateau_share(hit, starts, lengths, scores, 0.2) == pytest.approx(80.0)
+    assert plateau_share(hit, starts, lengths, scores, 0.1) == pytest.approx(60.0)
+    assert plateau_share(hit, starts[:1], lengths[:1], scores[:1], 0.2) == 0.0
+    # within 2 % and IoU ≥ 0.3: 10–20, 7–17, 10–24 (4–14 has IoU 0.25): median 10 and 20
+    moved = consensus_bounds(hit, starts, lengths, scores, 0.02, 0.3)
+    assert (moved.start, moved.length, moved.score) == (10, 10, 1.0)
+    # within 20 %: 13–23 joins: starts 7, 10, 10, 13 → 10; ends 17, 20, 23, 24 → 21.5 → 22
+    moved = consensus_bounds(hit, starts, lengths, scores, 0.2, 0.3)
+    assert (moved.start, moved.length) == (10, 12)
+    # nothing qualifies but the hit: unchanged
+    assert consensus_bounds(hit, starts[3:4], lengths[3:4], scores[3:4], 0.02, 0.3) == hit
+
+
+def _grid(searcher: StretchSearch, n: int) -> tuple[np.ndarray, ...]:
+    tasks, _ = searcher.tasks(n, np.arange(len(searcher.store), dtype=np.int64), None)
+    rows, starts, lengths = [], [], []
+    for r, m, first, last, hop in tasks.tolist():
+        for s in range(first, last + 1, hop):
+            rows.append(r)
+            starts.append(s)
+            lengths.append(m)
+    return np.array(rows), np.array(starts), np.array(lengths)
+
+
+def test_a_hit_on_a_broad_plateau_ranks_after_a_sharp_one() -> None:
+    """Row 0's best stretch (1.0) has its neighbours all within 20 %, row 1's (1.1) none: with
+    the plateau weight row 1 ranks first (1.0 · (1 + 0.12 ln 101) ≈ 1.55 > 1.1), without it
+    row 0; the scores are those given (every grid stretch known: no DTW)."""
+    store = SequenceStore([np.zeros((120, 3), np.float32), np.zeros((120, 3), np.float32)])
+    query = np.zeros((20, 3))
+    searcher = StretchSearch(store, 15.0, SubsequenceParams(consensus=0.0))
+    rows, starts, lengths = _grid(searcher, 20)
+    plateau = (rows == 0) & (starts < 50) & (starts + lengths > 30)
+    scores = np.where(plateau, 1.05, 3.0)
+    best0 = np.flatnonzero((rows == 0) & (starts == 30) & (lengths == 20))[0]
+    best1 = np.flatnonzero((rows == 1) & (starts == 60) & (lengths == 20))[0]
+    scores[best0], scores[best1] = 1.0, 1.1
+    whole = np.zeros(rows.shape[0], dtype=bool)
+    hits = merge_hits(rows, starts, lengths, scores, whole, 12)
+    assert [h.row for h in hits[:2]] == [0, 1]
+    known = (rows, starts, lengths, scores)
+    out = searcher.settle(query, hits, 2, known, None, None)
+    assert [(h.row, h.start, h.length, h.score) for h in out] == [
+        (1, 60, 20, 1.1),
+        (0, 30, 20, 1.0),
+    ]
+    off = StretchSearch(store, 15.0, SubsequenceParams(plateau=0.0, consensus=0.0))
+    assert [h.row for h in off.settle(query, hits, 2, known, None, None)] == [0, 1]
+
+
+def test_a_neighbourhood_is_the_same_from_a_scan_or_from_a_pool(take: Take) -> None:
+    """The stretches around a hit and their scores do not depend on which ones the first
+    stage kept: missing ones are compared by DTW, with the scan's scores; and the staged
+    search (small pools) returns the exhaustive scan's best hit, plateau and consensus on."""
+    from indexer.subsequence import FacingQuery, TurnableQuery, mean_facing
+
+    searcher = _searcher(take)
+    query = take.other_wave
+    q = np.ascontiguousarray(take.encoder.sequence(query), dtype=np.float64)
+    facing = FacingQuery(mean_facing(query), TurnableQuery(take.encoder, query).sequence)
+    rows, starts, lengths = _grid(searcher, q.shape[0])
+    bins = searcher.facing_bins(rows, starts, lengths, facing)
+    scores = searcher.distances(q, rows, starts, lengths, bins, None, facing)
+    i = int(np.argmin(scores))
+    hit = StretchHit(int(rows[i]), int(starts[i]), int(lengths[i]), float(scores[i]))
+    (full,) = searcher.neighbourhoods(q, [hit], (rows, starts, lengths, scores), None, facing)
+    empty = np.zeros(0, dtype=np.int64)
+    nothing = (empty, empty, empty, np.zeros(0))
+    (none, again) = searcher.neighbourhoods(q, [hit, hit], nothing, None, facing)
+    assert full[0].size > 10
+    for a, b, c in zip(full, none, again, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-6)
+        np.testing.assert_allclose(a, c, rtol=1e-6)
+    ends = full[0] + full[1]
+    assert ((full[0] < hit.start + hit.length) & (ends > hit.start)).all()
+    assert ((full[0] == hit.start) & (full[1] == hit.length)).sum() == 1
+    staged = SubsequenceParams(exact_up_to_frames=0, coarse_pool=60, pool=20)
+    exhaustive = query_stretches(searcher, take.encoder, query, 1, exhaustive=True)[0]
+    pooled = query_stretches(_searcher(take, staged), take.encoder, query, 1)[0]
+    # (the merge counts differ: the pool merged fewer stretches)
+    assert dataclasses.replace(pooled, merged=0) == dataclasses.replace(exhaustive, merged=0)
+    assert iou(_seconds(take, pooled.start, pooled.length), take.wave) >= 0.6
+
+
+@pytest.fixture(scope="module")
+def swapped_arms(tmp_path_factory: pytest.TempPathFactory) -> tuple[SequenceEncoder, SequenceStore]:
+    """Four takes where a wave's arms move over other legs (walking, running, …) and other
+    arms over a wave's legs: the arms and the whole body rank the takes' moments apart."""
+    from motion import skeleton
+
+    folder = Path(tmp_path_factory.mktemp("swapped"))
+    arms = [skeleton.INDEX[j + s] for s in ("Left", "Right") for j in ("Elbow", "Wrist", "Hand")]
+    seeds = iter(range(101, 200))
+
+    def clip(label: str) -> NormalisedMotion:
+        return _motion(folder, label, next(seeds))
+
+    def swap(body: NormalisedMotion, limbs: NormalisedMotion) -> NormalisedMotion:
+        n = min(body.n_frames, limbs.n_frames)
+        positions = body.positions[:n].copy()
+        positions[:, arms] = limbs.positions[:n, arms]
+        return dataclasses.replace(
+            body, positions=positions, root_trajectory=body.root_trajectory[:n],
+            tracking=body.tracking[:n], filled=body.filled[:n], valid=body.valid[:n],
+        )  # fmt: skip
+
+    takes, clips = [], []
+    plan = (("walk", "clap", "punch"), ("squat", "run", "clap"), ("punch", "kick", "squat"),
+            ("clap", "jump", "punch"))  # fmt: skip
+    for labels in plan:
+        parts = [clip(label) for label in labels]
+        parts[1] = swap(parts[1], clip("wave"))
+        parts[2] = swap(clip("wave"), parts[2])
+        clips += parts
+        takes.append(_concat(parts))
+    encoder = SequenceEncoder().fit(clips)
+    return encoder, SequenceStore([encoder.sequence(m) for m in takes])
+
+
+@pytest.mark.parametrize("name", ["arms", "right-arm"])
+def test_a_body_parts_first_stage_keeps_what_the_scan_on_the_part_finds(
+    swapped_arms: tuple[SequenceEncoder, SequenceStore], name: str, tmp_path: Path
+) -> None:
+    """Above the frame limit (forced: 0), a body part's segment costs are of the part's codes
+    (the DTW's metric on the part): the stretches of the exhaustive scan's best hits on the
+    part are in the pool, and the search returns the scan's hits; the whole body's segment
+    costs with the same pools miss some."""
+    from indexer.body import parse_body
+    from indexer.engine import BodyQuery
+    from indexer.subsequence import FacingQuery, TurnableQuery, mean_facing
+
+    encoder, store = swapped_arms
+    query = rotate_motion(_motion(tmp_path, "wave", 999), float(np.radians(30.0)))
+    part = BodyQuery.of(encoder, query, parse_body(name))
+    staged = SubsequenceParams(exact_up_to_frames=0, coarse_pool=160, pool=40)
+    searcher = StretchSearch(
+        store,
+        encoder.target_fps,
+        staged,
+        decode=(encoder.mean_, encoder.components_),
+        centre=stance_centre(encoder),
+    )
+    every: dict[str, float] = {}
+    scan = query_stretches(searcher, encoder, query, 3, part=part, exhaustive=True, timings=every)
+    timings: dict[str, float] = {}
+    found = query_stretches(searcher, encoder, query, 3, part=part, timings=timings)
+    assert timings["stretches_compared"] < 0.15 * every["stretches_compared"]
+    assert [(h.row, h.start, h.length) for h in found] == [(h.row, h.start, h.length) for h in scan]
+    np.testing.assert_allclose([h.score for h in found], [h.score for h in scan], rtol=1e-6)
+    facing = FacingQuery(mean_facing(query), TurnableQuery(encoder, query).sequence)
+    sequence = encoder.sequence(query)
+    rows = np.arange(len(store), dtype=np.int64)
+
+    def pooled(root: np.ndarray | None) -> set[tuple[int, int, int]]:
+        r, s, m, _ = searcher.candidates(sequence, rows, facing, root)
+        return set(zip(r.tolist(), s.tolist(), m.tolist(), strict=True))
+
+    best = {(h.row, h.start, h.length) for h in scan}
+    assert best <= pooled(part.root)
+    assert not best <= pooled(None)

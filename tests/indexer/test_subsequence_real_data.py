@@ -3,16 +3,19 @@
 UTKinect s01–s05: every one of the 100 segments searched inside the continuous recordings of
 the other four subjects (eight recordings, 0.24 h); a returned stretch is a hit when its IoU
 with an interval of the query's action is at least 0.5. Measured 2026-12-22 with each
-stretch's stance centred on the stretch: precision at 5 0.558 (queries of s01–s03, where it
-was chosen, 0.537; of s04–s05, the check, 0.590) against plain subsequence DTW's 0.234 in the
-same run (0.522 before the per-stretch centring). Issue 19's target is 0.6: not met
-(docs/retrieval.md, "Subsequence search"), so the floor asserted here is the measured figure
-rounded down, with the lead over the baseline, on both parts.
+stretch's stance centred on the stretch, the hits on broad plateaus of near-equal stretches
+ranked later (``plateau`` 0.12 within 20 %) and each hit's bounds the median of its near-best
+neighbours (``consensus`` 0.02): precision at 5 0.586 (queries of s01–s03, where they were
+chosen, 0.580; of s04–s05, the check, 0.595) against plain subsequence DTW's 0.234 in the
+same run (0.558 / 0.537 / 0.590 without the plateau and the consensus, 0.522 before the
+per-stretch centring). Issue 19's target is 0.6: not met (docs/retrieval.md, "Subsequence
+search"), so the floor asserted here is the measured figure less a margin of a few stretches,
+with the lead over the baseline, on both parts.
 
 Bandai-Namco: dataset-2's clips assembled into 1.08 h of long takes with blended transitions
 (``mocap eval assemble-bandai``, in the test's temporary folder), every fourth clip a query
-against the takes of the other session groups. Measured 2026-12-22: 0.896 against the
-baseline's 0.864 (target ≥ 0.8).
+against the takes of the other session groups. Measured 2026-12-22: 0.921 against the
+baseline's 0.864 (target ≥ 0.8; 0.914 without the plateau and the consensus).
 """
 
 from __future__ import annotations
@@ -54,8 +57,8 @@ def test_utkinect_segments_found_inside_the_other_subjects_recordings(
                       "development": development, "check": check}))  # fmt: skip
     assert result["n_queries"] == 100 and len(result["recordings"]) == 10
     assert ours >= base + 0.2
-    assert ours >= 0.55
-    assert development >= 0.52 and check >= 0.55
+    assert ours >= 0.57  # a margin of a few stretches below the measured figures
+    assert development >= 0.56 and check >= 0.58
 
 
 def test_bandai_namco_clips_found_inside_assembled_long_takes(
@@ -75,4 +78,4 @@ def test_bandai_namco_clips_found_inside_assembled_long_takes(
     print(json.dumps({"p_at_5": ours, "subsequence_dtw": base, "hours": result["hours"]}))
     assert result["n_queries"] == 56
     assert ours >= base
-    assert ours >= 0.8
+    assert ours >= 0.9

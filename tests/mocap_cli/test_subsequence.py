@@ -124,3 +124,12 @@ def test_bench_subsequence_grows_takes_and_scores_the_first_stage(
     assert 0.0 <= result["recall_at_20"] <= 1.0
     assert result["default"]["p50_ms"] > 0 and result["exhaustive"]["p50_ms"] > 0
     assert set(result["memory"]) >= {"peak_rss_mb", "disk_sidecar_bytes"}
+    assert result["body"] == "whole"
+    # a body part: its own first stage, the exhaustive scan on the same part
+    arm = mocap(*args, "--pool", "50", "--coarse-pool", "200", "--body", "right-arm")
+    assert arm.returncode == 0, arm.stderr
+    on_arm = json.loads(arm.stdout)
+    assert on_arm["body"] == "right-arm" and on_arm["default"]["stretches_compared_p50"] == 50
+    assert 0.0 <= on_arm["recall_at_20"] <= 1.0
+    nose = mocap(*args, "--body", "nose")
+    assert nose.returncode == 2 and "unknown body part" in nose.stderr
