@@ -17,8 +17,8 @@ are of the codes times the part's metric (the DTW's step cost on the part), turn
 principal axes (:meth:`StretchSearch.part_transform`). A library of at most
 ``exact_up_to_frames`` frames is scanned whole. (The windows of :class:`Windowing`, recorded
 beside the bundle in ``subsequence.json`` + ``subsequence.npz`` by ``mocap index build
---subsequence``, and :meth:`StretchSearch.regions` were the body-part first stage before: no
-longer used by :meth:`StretchSearch.search`.)
+--subsequence``, record the windowing; they were the first stage before the segment costs and
+are not read by :meth:`StretchSearch.search`.)
 """
 
 from __future__ import annotations
@@ -92,12 +92,6 @@ class SubsequenceParams:
     exact_up_to_frames : int
         Libraries of at most this many sequence frames (15 fps: 100,000 ≈ 1.9 h) are scanned
         whole; larger ones go through the segment costs' first stage.
-    regions : int
-        Windows of :meth:`StretchSearch.regions` whose neighbourhoods it returns (no longer
-        used by search).
-    region_margin : float
-        The neighbourhood of a window: its span widened on each side by this many times the
-        longest stretch compared.
     coarse_pool : int
         First stage of a query on a large library (a body part's on its codes, see
         :meth:`StretchSearch.part_transform`): every stretch gets a coarse segment cost
@@ -145,8 +139,6 @@ class SubsequenceParams:
     window_s: float = 0.4
     whole_ratio: float = 1.5
     exact_up_to_frames: int = 100_000
-    regions: int = 200
-    region_margin: float = 1.0
     coarse_pool: int = 40_000
     pool: int = 4_000
     facing_bin_deg: float | None = 15.0
@@ -164,8 +156,8 @@ class SubsequenceParams:
             raise ValueError(f"scales must be in [0.1, 10], got {self.scales!r}")
         if not (0.0 < self.hop_s <= 10.0) or not (0.0 <= self.window_s <= 10.0):
             raise ValueError(f"hop_s in (0, 10] and window_s in [0, 10], got {self}")
-        if not self.whole_ratio >= 1.0 or self.regions < 1 or self.exact_up_to_frames < 0:
-            raise ValueError(f"whole_ratio ≥ 1, regions ≥ 1, exact_up_to_frames ≥ 0: {self}")
+        if not self.whole_ratio >= 1.0 or self.exact_up_to_frames < 0:
+            raise ValueError(f"whole_ratio ≥ 1, exact_up_to_frames ≥ 0: {self}")
         if self.pool < 1 or self.coarse_pool < self.pool:
             raise ValueError(f"pool ≥ 1 and coarse_pool ≥ pool: {self}")
         if self.plateau < 0 or self.plateau_within < 0 or self.plateau_candidates < 1:
@@ -469,10 +461,6 @@ class StretchSearch:
     params : SubsequenceParams
     squared : bool
         Squared step costs (as the whole-clip re-ranking).
-    windows : WindowIndex, optional
-        The first stage's windows (built on first use when needed and not given).
-    windowing : Windowing
-        How to build them.
     decode : (mean, components), optional
         The sequence encoder's PCA (features ≈ mean + codes @ components, the first 60 being
         the joints): the stretches' facing is read from the decoded poses.
@@ -485,8 +473,6 @@ class StretchSearch:
     fps: float
     params: SubsequenceParams = field(default_factory=SubsequenceParams)
     squared: bool = True
-    windows: WindowIndex | None = None
-    windowing: Windowing | None = None
     decode: tuple[FloatArray, FloatArray] | None = None
     centre: FloatArray | None = None
 
@@ -495,7 +481,6 @@ class StretchSearch:
         self.sizes = np.diff(self.store.offsets) // max(self.store.dims, 1)
         self._facing: dict[int, NDArray[np.complex128]] = {}
         self._sums: tuple[FloatArray, IntArray, FloatArray] | None = None
-        self._groups: dict[int, _WindowGroup] = {}
         self._stages: tuple[SegmentStage, SegmentStage] | None = None
         self._part_stages: dict[bytes, tuple[FloatArray, SegmentStage, SegmentStage]] = {}
         self._facing_stage: tuple[FloatArray, FloatArray] | None = None
@@ -623,7 +608,7 @@ class StretchSearch:
         aside).
         """
         n = query.shape[0]
-        tasks, whole = self.tasks(n, rows, None)
+        tasks, whole = self.tasks(n, rows)
         kept = tasks[whole]
         tasks = tasks[~whole]
         counts = (tasks[:, 3] - tasks[:, 2]) // tasks[:, 4] + 1
@@ -668,117 +653,7 @@ class StretchSearch:
             np.concatenate([np.ones(kept.shape[0], dtype=bool), no]),
         )
 
-    def window_index(self) -> WindowIndex:
-        if self.windows is None:
-            self.windows = WindowIndex.build(self.store, self.windowing or Windowing(fps=self.fps))
-        return self.windows
-
-    def regions(
-        self,
-        query: NDArray[Any],
-        rows: IntArray,
-        root: FloatArray | None = None,
-        facing: FacingQuery | None = None,
-    ) -> dict[int, list[tuple[int, int]]]:
-        """First stage: per row, the (start, end) frame spans of the windows nearest the query.
-
-        Only windows of the length nearest the query's (×1.25 either side) and of ``rows``
-        count. ``root``: a body part's keyframe transform (:func:`indexer.weighted_steps.
-        body_metric`). ``facing``: each window is compared with the query turned to the
-        window's mean facing (in bins of ``facing_bin_deg``, read from the window's absolute
-        facing bin), and with ``centre_stretches`` its stance is centred on the window.
-        """
-        win = self.window_index()
-        n = query.shape[0]
-        group = self._window_group(n)
-        allowed = np.zeros(len(self.store), dtype=bool)
-        allowed[rows] = True
-        keep = allowed[group.rows]
-        keyframes = win.windowing.keyframes
-        bin_rad = math.radians(self.params.facing_bin_deg or 0.0)
-        turn = facing is not None and bin_rad > 0
-        shift = round(facing.yaw / bin_rad) if (turn and facing is not None) else 0
-        d = np.full(group.rows.shape[0], np.inf)
-        everywhere = bool(keep.all())
-        for b, lo, hi in group.bins:
-            sel: slice | IntArray = (
-                slice(lo, hi) if everywhere else np.flatnonzero(keep[lo:hi]) + lo
-            )
-            emb = group.embeddings[sel]
-            if emb.shape[0] == 0:
-                continue
-            rel = _wrap_bin(b - shift, group.n_bins) if turn else 0
-            seq = query if (rel == 0 or facing is None) else facing.encode(rel * bin_rad)
-            q = window_embedding(seq, keyframes)
-            if root is not None:
-                k = root.shape[0]
-                e64 = emb.astype(np.float64).reshape(emb.shape[0], -1, k) @ root
-                q64 = q.astype(np.float64).reshape(-1, k) @ root
-                d[sel] = ((e64 - q64[None]) ** 2).sum(axis=(1, 2))
-            else:
-                d[sel] = group.norms[sel] - 2.0 * (emb @ q) + float(q.astype(np.float64) @ q)
-        count = min(self.params.regions, int(np.isfinite(d).sum()))
-        if count == 0:
-            return {}
-        top = np.argpartition(d, count - 1)[:count]
-        top = top[np.argsort(d[top], kind="stable")]
-        out: dict[int, list[tuple[int, int]]] = {}
-        for i in top.tolist():
-            out.setdefault(int(group.rows[i]), []).append(
-                (int(group.starts[i]), int(group.starts[i] + group.lengths[i]))
-            )
-        return out
-
-    def _window_group(self, n: int) -> _WindowGroup:
-        """The windows of the length nearest a query of ``n`` frames, sorted by facing bin,
-        their stance centred when stretches are (cached per length)."""
-        win = self.window_index()
-        present = np.unique(win.lengths)
-        length = int(present[np.argmin(np.abs(np.log(present / max(n, 1))))])
-        cached = self._groups.get(length)
-        if cached is not None:
-            return cached
-        idx = np.flatnonzero(win.lengths == length)
-        rows, starts, lengths = win.rows[idx], win.starts[idx], win.lengths[idx]
-        emb = win.embeddings[idx].astype(np.float32, copy=True)
-        centring = self.centring()
-        if centring is not None:
-            sums, sum_offsets, means, centre = centring
-            at = sum_offsets[rows] + starts
-            mean = (sums[at + lengths] - sums[at]) / lengths[:, None]
-            delta = (mean - means[rows]) @ centre
-            keyframes = win.windowing.keyframes
-            emb -= (np.tile(delta, (1, keyframes)) / math.sqrt(keyframes)).astype(np.float32)
-        bin_rad = math.radians(self.params.facing_bin_deg or 0.0)
-        n_bins = max(1, round(2 * math.pi / bin_rad)) if bin_rad > 0 else 1
-        if n_bins > 1 and self.decode is not None:
-            yaw = self.stretch_facing(rows, starts, lengths)
-            absolute = np.mod(np.round(yaw / bin_rad).astype(np.int64), n_bins)
-        else:
-            absolute = np.zeros(rows.shape[0], dtype=np.int64)
-        order = np.argsort(absolute, kind="stable")
-        absolute = absolute[order]
-        edges = np.flatnonzero(np.diff(absolute)) + 1
-        lo = np.concatenate([[0], edges]).astype(np.int64)
-        hi = np.concatenate([edges, [absolute.shape[0]]]).astype(np.int64)
-        emb = np.ascontiguousarray(emb[order])
-        group = _WindowGroup(
-            rows=rows[order],
-            starts=starts[order],
-            lengths=lengths[order],
-            embeddings=emb,
-            norms=(emb.astype(np.float64) ** 2).sum(axis=1),
-            bins=[(int(absolute[a]), int(a), int(b)) for a, b in zip(lo, hi, strict=True)]
-            if absolute.size
-            else [],
-            n_bins=n_bins,
-        )
-        self._groups[length] = group
-        return group
-
-    def tasks(
-        self, n: int, rows: IntArray, regions: dict[int, list[tuple[int, int]]] | None
-    ) -> tuple[IntArray, NDArray[np.bool_]]:
+    def tasks(self, n: int, rows: IntArray) -> tuple[IntArray, NDArray[np.bool_]]:
         """The stretch tasks (see :func:`stretch_distances`) and which ones are whole clips."""
         hop = max(1, round(self.params.hop_s * self.fps))
         lengths = sorted({max(2, round(s * n)) for s in self.params.scales})
@@ -790,15 +665,11 @@ class StretchSearch:
                 out.append((r, m, 0, 0, 1))
                 whole.append(True)
                 continue
-            spans = [(0, m)] if regions is None else regions.get(r, [])
-            margin = round(self.params.region_margin * max(lengths))
-            for a, b in _union(spans, margin=margin):
-                for length in lengths:
-                    first, last = max(0, a), min(b, m) - length
-                    if last < first:
-                        continue
-                    out.append((r, length, first, last, hop))
-                    whole.append(False)
+            for length in lengths:
+                if m - length < 0:
+                    continue
+                out.append((r, length, 0, m - length, hop))
+                whole.append(False)
         return np.asarray(out, dtype=np.int64).reshape(-1, 5), np.asarray(whole, dtype=bool)
 
     def search(
@@ -835,7 +706,7 @@ class StretchSearch:
             if srows.shape[0] == 0:
                 return []
         else:
-            tasks, whole = self.tasks(n, rows, None)
+            tasks, whole = self.tasks(n, rows)
             if tasks.shape[0] == 0:
                 return []
             counts = (tasks[:, 3] - tasks[:, 2]) // tasks[:, 4] + 1
@@ -1057,36 +928,6 @@ class StretchSearch:
             else:
                 out.append(h)
         return sorted(out, key=lambda h: h.score)
-
-
-@dataclass
-class _WindowGroup:
-    """The first stage's windows of one length, sorted by absolute facing bin."""
-
-    rows: IntArray
-    starts: IntArray
-    lengths: IntArray
-    embeddings: NDArray[np.float32]
-    norms: FloatArray
-    bins: list[tuple[int, int, int]]
-    n_bins: int
-
-
-def _wrap_bin(b: int, n_bins: int) -> int:
-    """A bin difference wrapped to (−n_bins / 2, n_bins / 2]."""
-    b = b % n_bins
-    return b - n_bins if b > n_bins // 2 else b
-
-
-def _union(spans: Sequence[tuple[int, int]], margin: int) -> list[tuple[int, int]]:
-    """Spans widened by ``margin`` on each side, overlapping ones joined, sorted."""
-    out: list[tuple[int, int]] = []
-    for a, b in sorted((a - margin, b + margin) for a, b in spans):
-        if out and a <= out[-1][1]:
-            out[-1] = (out[-1][0], max(out[-1][1], b))
-        else:
-            out.append((a, b))
-    return out
 
 
 def merge_hits(

@@ -161,9 +161,6 @@ def bench_subsequence(
         sidecar = sum(
             (work / "lib" / n).stat().st_size for n in ("subsequence.json", "subsequence.npz")
         )
-        groups = {
-            str(length): int(g.rows.shape[0]) for length, g in sorted(searcher._groups.items())
-        }
         library.close()
     finally:
         shutil.rmtree(work, ignore_errors=True)
@@ -200,7 +197,6 @@ def bench_subsequence(
             "peak_rss_mb": round(_peak_rss_mb(), 1),
             "disk_bundle_bytes": disk,
             "disk_sidecar_bytes": sidecar,
-            "first_stage_groups": groups,
         },
         "cores": os.cpu_count(),
         "load_avg_1min": round(os.getloadavg()[0], 2),

@@ -28,7 +28,6 @@ from indexer.subsequence import (
     WindowIndex,
     Windowing,
     mean_facing,
-    read_sidecar,
     stance_centre,
     write_sidecar,
 )
@@ -60,14 +59,11 @@ def _searcher(library: LibraryIndex) -> StretchSearch:
     if isinstance(cached, StretchSearch):
         return cached
     fps = library.model.sequences.target_fps
-    windows = read_sidecar(library.bundle.path, library.bundle.manifest)
     searcher = StretchSearch(
         library._sequence_store(),
         fps,
         SubsequenceParams(),
         squared=library.params.squared,
-        windows=windows,
-        windowing=Windowing(fps=fps),
         decode=(library.model.sequences.mean_, library.model.sequences.components_),
         centre=stance_centre(library.model.sequences),
     )

@@ -109,12 +109,6 @@ def subsequence(
     hours: Annotated[float, typer.Option(min=0.01, max=1000, help="Hours of motion")] = 10.0,
     n_queries: Annotated[int, typer.Option("--queries", min=1, help="Queries timed")] = 20,
     query_s: Annotated[float, typer.Option(min=0.5, max=60, help="Seconds of each query")] = 3.0,
-    regions: Annotated[
-        int | None, typer.Option(min=1, help="First-stage windows (default: the searcher's)")
-    ] = None,
-    margin: Annotated[
-        float | None, typer.Option(min=0.0, max=10.0, help="Window neighbourhood (× stretch)")
-    ] = None,
     exact_up_to_frames: Annotated[
         int | None, typer.Option(min=0, help="Scan libraries up to this many frames whole")
     ] = None,
@@ -149,10 +143,6 @@ def subsequence(
         err_console.print("[red]no .bvh, .jsonl or .trc query files[/red]")
         raise typer.Exit(2)
     params = SubsequenceParams()
-    if regions is not None:
-        params = dataclasses.replace(params, regions=regions)
-    if margin is not None:
-        params = dataclasses.replace(params, region_margin=margin)
     if exact_up_to_frames is not None:
         params = dataclasses.replace(params, exact_up_to_frames=exact_up_to_frames)
     if pool is not None:

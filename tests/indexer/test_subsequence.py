@@ -268,9 +268,7 @@ def test_the_first_stages_find_a_turned_wave(take: Take) -> None:
     from indexer.subsequence import FacingQuery, TurnableQuery, mean_facing
 
     query = rotate_motion(take.other_wave, float(np.radians(60.0)))
-    staged = SubsequenceParams(
-        exact_up_to_frames=0, regions=3, region_margin=0.25, coarse_pool=60, pool=20
-    )
+    staged = SubsequenceParams(exact_up_to_frames=0, coarse_pool=60, pool=20)
     searcher = _searcher(take, staged)
     exhaustive = query_stretches(searcher, take.encoder, query, 1, exhaustive=True)[0]
     timings: dict[str, float] = {}
@@ -381,7 +379,7 @@ def test_the_plateau_share_and_the_boundary_consensus() -> None:
 
 
 def _grid(searcher: StretchSearch, n: int) -> tuple[np.ndarray, ...]:
-    tasks, _ = searcher.tasks(n, np.arange(len(searcher.store), dtype=np.int64), None)
+    tasks, _ = searcher.tasks(n, np.arange(len(searcher.store), dtype=np.int64))
     rows, starts, lengths = [], [], []
     for r, m, first, last, hop in tasks.tolist():
         for s in range(first, last + 1, hop):
