@@ -132,6 +132,16 @@ class SubsequenceParams:
         and overlap it with IoU ≥ ``consensus_iou`` (over a periodic action the DTW cost is
         flat, so the best start alone is arbitrary). 0: off.
     consensus_iou : float
+    stillness : float
+        Rank later a stretch that moves less than the query (an idle or nearly still stretch,
+        which squared-step DTW finds close to many queries): every DTW distance of a
+        whole-body query is multiplied by ``max(1, σ_q / σ_s) ** stillness``, σ² the total
+        variance of the codes about their own mean over the query (σ_q) and over the stretch
+        (σ_s, from running sums of the stored codes and their squared norms; the stance
+        centring is a constant offset and leaves it unchanged). Applied wherever DTW scores a
+        stretch (the scan, a first stage's pool, the plateau neighbourhoods, ``refine``), so
+        it changes the ranking of the large-library path too but not which stretches its
+        first stage keeps. 0: off; body-part queries are not weighted.
     """
 
     scales: tuple[float, ...] = (0.7, 0.85, 1.0, 1.2, 1.45)
@@ -150,6 +160,7 @@ class SubsequenceParams:
     plateau_candidates: int = 12
     consensus: float = 0.02
     consensus_iou: float = 0.3
+    stillness: float = 0.3
 
     def validate(self) -> None:
         if not self.scales or any(not (0.1 <= s <= 10.0) for s in self.scales):
@@ -164,6 +175,8 @@ class SubsequenceParams:
             raise ValueError(f"plateau ≥ 0, plateau_within ≥ 0, plateau_candidates ≥ 1: {self}")
         if self.consensus < 0 or not (0.0 <= self.consensus_iou <= 1.0):
             raise ValueError(f"consensus ≥ 0 and consensus_iou in [0, 1]: {self}")
+        if not (0.0 <= self.stillness <= 10.0):
+            raise ValueError(f"stillness in [0, 10]: {self}")
 
 
 @dataclass(frozen=True)
@@ -484,6 +497,7 @@ class StretchSearch:
         self._stages: tuple[SegmentStage, SegmentStage] | None = None
         self._part_stages: dict[bytes, tuple[FloatArray, SegmentStage, SegmentStage]] = {}
         self._facing_stage: tuple[FloatArray, FloatArray] | None = None
+        self._square_sums: FloatArray | None = None
 
     def centring(self) -> tuple[FloatArray, IntArray, FloatArray, FloatArray] | None:
         """The kernel's centring arguments, or None when stretches are not centred."""
@@ -492,6 +506,45 @@ class StretchSearch:
         if self._sums is None:
             self._sums = running_sums(self.store.flat, self.store.offsets, self.store.dims)
         return (*self._sums, self.centre)
+
+    def spread(self, rows: IntArray, starts: IntArray, lengths: IntArray) -> FloatArray:
+        """σ² of every stretch: the total variance of its codes about their own mean."""
+        if self._sums is None:
+            self._sums = running_sums(self.store.flat, self.store.offsets, self.store.dims)
+        sums, sum_offsets, _ = self._sums
+        if self._square_sums is None:
+            # running sums of the frames' squared norms, laid out as ``sums`` (one row at a
+            # time: no float64 copy of the whole store)
+            squares = np.zeros(sums.shape[0])
+            offsets = self.store.offsets
+            for r, m in enumerate(self.sizes.tolist()):
+                at = int(sum_offsets[r])
+                block = np.asarray(self.store.flat[offsets[r] : offsets[r + 1]], dtype=np.float64)
+                block = block.reshape(m, self.store.dims)
+                np.cumsum(np.einsum("ij,ij->i", block, block), out=squares[at + 1 : at + 1 + m])
+            self._square_sums = squares
+        a = sum_offsets[rows] + starts
+        b = a + lengths
+        mean = (sums[b] - sums[a]) / lengths[:, None]
+        out = (self._square_sums[b] - self._square_sums[a]) / lengths - np.einsum(
+            "ij,ij->i", mean, mean
+        )
+        result: FloatArray = np.maximum(out, 0.0)
+        return result
+
+    def stillness_weights(
+        self, query: FloatArray, rows: IntArray, starts: IntArray, lengths: IntArray
+    ) -> FloatArray:
+        """``max(1, σ_q / σ_s) ** stillness`` of every stretch (:attr:`SubsequenceParams.
+        stillness`; all ones when it is 0)."""
+        p = self.params.stillness
+        if p <= 0 or rows.shape[0] == 0:
+            return np.ones(rows.shape[0])
+        q = float(np.var(np.asarray(query, dtype=np.float64), axis=0).sum())
+        s = self.spread(rows, starts, lengths)
+        ratio = np.maximum(1.0, q / np.maximum(s, 1e-12 * max(q, 1e-300)))
+        out: FloatArray = ratio ** (0.5 * p)
+        return out
 
     def stretch_facing(self, rows: IntArray, starts: IntArray, lengths: IntArray) -> FloatArray:
         """The mean facing (radians) of every stretch, from the sequences' decoded poses."""
@@ -718,7 +771,8 @@ class StretchSearch:
             lengths = tasks[task_of, 1]
         bins = self.facing_bins(srows, starts, lengths, facing)
         t1 = time.perf_counter()
-        dist = self.distances(q, srows, starts, lengths, bins, steps, facing)
+        still = root is None
+        dist = self.distances(q, srows, starts, lengths, bins, steps, facing, still=still)
         if timings is not None:
             timings["select_ms"] = (t1 - t0) * 1e3
             timings["dtw_ms"] = (time.perf_counter() - t1) * 1e3
@@ -730,9 +784,11 @@ class StretchSearch:
         wide = max(k, p.plateau_candidates) if p.plateau > 0 else k
         hits = merge_hits(srows, starts, lengths, scores, swhole, wide, p.extend)
         if p.plateau > 0 or p.consensus > 0:
-            hits = self.settle(q, hits, k, (srows, starts, lengths, scores), steps, facing)
+            hits = self.settle(
+                q, hits, k, (srows, starts, lengths, scores), steps, facing, still=still
+            )
         if p.refine:
-            hits = self.refine(q, hits, steps, facing)
+            hits = self.refine(q, hits, steps, facing, still=still)
         return hits
 
     def neighbourhoods(
@@ -742,6 +798,8 @@ class StretchSearch:
         known: tuple[IntArray, IntArray, IntArray, FloatArray],
         steps: ExtendedSteps | None,
         facing: FacingQuery | None,
+        *,
+        still: bool = False,
     ) -> list[tuple[IntArray, IntArray, FloatArray]]:
         """Per hit, the stretches of the scan's grid (starts every hop from 0, the scales'
         lengths) that overlap it, its own stretch among them: (starts, lengths, scores).
@@ -795,7 +853,8 @@ class StretchSearch:
             _, once, back = np.unique(flat, return_index=True, return_inverse=True)
             ur, us, um = br[once], bs[once], bm[once]
             bins = self.facing_bins(ur, us, um, facing)
-            d = self.distances(query, ur, us, um, bins, steps, facing)[back.ravel()]
+            d = self.distances(query, ur, us, um, bins, steps, facing, still=still)
+            d = d[back.ravel()]
             done = 0
             for _, _, out in grids:
                 miss = np.isnan(out)
@@ -811,11 +870,13 @@ class StretchSearch:
         known: tuple[IntArray, IntArray, IntArray, FloatArray],
         steps: ExtendedSteps | None,
         facing: FacingQuery | None,
+        *,
+        still: bool = False,
     ) -> list[StretchHit]:
         """The ``k`` best of ``hits`` after the plateau re-ranking and the boundary consensus
         (:attr:`SubsequenceParams.plateau`, :attr:`SubsequenceParams.consensus`)."""
         p = self.params
-        around = self.neighbourhoods(query, hits, known, steps, facing)
+        around = self.neighbourhoods(query, hits, known, steps, facing, still=still)
         if p.plateau > 0:
             ranked = [
                 h.score * (1.0 + p.plateau * math.log1p(plateau_share(h, *a, p.plateau_within)))
@@ -861,8 +922,11 @@ class StretchSearch:
         bins: IntArray,
         steps: ExtendedSteps | None,
         facing: FacingQuery | None,
+        *,
+        still: bool = False,
     ) -> FloatArray:
-        """Banded DTW of every stretch against the query turned to its facing bin."""
+        """Banded DTW of every stretch against the query turned to its facing bin; ``still``:
+        times the stretch's :meth:`stillness_weights`."""
         if rows.shape[0] == 0:
             return np.zeros(0)
         bin_rad = math.radians(self.params.facing_bin_deg or 0.0)
@@ -876,7 +940,7 @@ class StretchSearch:
             turned = [steps.extend(t) for t in turned]
             weights = steps.step_weights(self.store.dims)
             basis = steps.basis
-        return stretch_dtw(
+        dist = stretch_dtw(
             np.stack([np.asarray(t, dtype=np.float64) for t in turned]),
             which.astype(np.int64).ravel(),
             self.store.flat,
@@ -891,6 +955,9 @@ class StretchSearch:
             basis=basis,
             centring=self.centring(),
         )
+        if still:
+            dist = dist * self.stillness_weights(query, rows, starts, lengths)
+        return dist
 
     def refine(
         self,
@@ -898,6 +965,8 @@ class StretchSearch:
         hits: list[StretchHit],
         steps: ExtendedSteps | None,
         facing: FacingQuery | None,
+        *,
+        still: bool = False,
     ) -> list[StretchHit]:
         """Each stretch hit re-fitted: every start within a hop and length within 10 %."""
         hop = max(1, round(self.params.hop_s * self.fps))
@@ -918,7 +987,7 @@ class StretchSearch:
             lengths = np.asarray([c[1] for c in cand], dtype=np.int64)
             rows = np.full(starts.shape[0], h.row, dtype=np.int64)
             bins = self.facing_bins(rows, starts, lengths, facing)
-            d = self.distances(query, rows, starts, lengths, bins, steps, facing)
+            d = self.distances(query, rows, starts, lengths, bins, steps, facing, still=still)
             best = int(np.argmin(d))
             if d[best] < h.score:
                 out.append(

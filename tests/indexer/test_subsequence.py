@@ -283,7 +283,10 @@ def test_the_first_stages_find_a_turned_wave(take: Take) -> None:
     pooled: dict[str, float] = {}
     (part,) = searcher.search(sequence, 1, root=root, facing=facing, timings=pooled)
     assert iou(_seconds(take, part.start, part.length), take.wave) >= 0.5
-    assert part.score == pytest.approx(exhaustive.score, rel=1e-6)
+    # a body part's distances are not weighted by stillness
+    still = _searcher(take, dataclasses.replace(staged, stillness=0.0))
+    plain = query_stretches(still, take.encoder, query, 1, exhaustive=True)[0]
+    assert part.score == pytest.approx(plain.score, rel=1e-6)
     assert pooled["stretches_compared"] == 20
 
 
@@ -413,6 +416,35 @@ def test_a_hit_on_a_broad_plateau_ranks_after_a_sharp_one() -> None:
     ]
     off = StretchSearch(store, 15.0, SubsequenceParams(plateau=0.0, consensus=0.0))
     assert [h.row for h in off.settle(query, hits, 2, known, None, None)] == [0, 1]
+
+
+def test_a_stretch_that_moves_less_than_the_query_ranks_later() -> None:
+    """Row 0 is still (its squared DTW cost to the wave, |q|² = 3 a frame, is the lower),
+    row 1 the wave off by 1.4 in every code (5.9 a frame): stillness weights row 0's distance by
+    (σ_q / σ_s)^0.3, so row 1 ranks first; without it row 0. σ² is the stretch's total
+    variance about its own mean."""
+    t = np.arange(120)
+    wave = np.stack([np.sin(t / 3.0 + p) for p in (0.0, 1.0, 2.0)], axis=1) * np.sqrt(2.0)
+    seqs = [np.zeros((120, 3), np.float32), (wave + 1.4).astype(np.float32)]
+    store = SequenceStore(seqs)
+    query = wave[:20]
+    flat = SubsequenceParams(plateau=0.0, consensus=0.0, stillness=0.0)
+    assert StretchSearch(store, 15.0, flat).search(query, 1)[0].row == 0
+    still = StretchSearch(store, 15.0, dataclasses.replace(flat, stillness=0.3))
+    (hit,) = still.search(query, 1)
+    assert hit.row == 1
+    rows = np.array([0, 1, 1], dtype=np.int64)
+    starts = np.array([5, 7, 40], dtype=np.int64)
+    lengths = np.array([20, 24, 30], dtype=np.int64)
+    expected = [np.var(np.asarray(seqs[r], float)[a : a + n], axis=0).sum()
+                for r, a, n in zip(rows, starts, lengths, strict=True)]  # fmt: skip
+    np.testing.assert_allclose(still.spread(rows, starts, lengths), expected, atol=1e-9)
+    weights = still.stillness_weights(query, rows, starts, lengths)
+    assert weights[0] > 10.0 and weights[1] == pytest.approx(1.0, abs=0.05)
+    off = StretchSearch(store, 15.0, flat).stillness_weights(query, rows, starts, lengths)
+    assert off.tolist() == [1.0, 1.0, 1.0]
+    with pytest.raises(ValueError, match="stillness"):
+        SubsequenceParams(stillness=-1.0).validate()
 
 
 def test_a_neighbourhood_is_the_same_from_a_scan_or_from_a_pool(take: Take) -> None:

@@ -8,14 +8,16 @@ ranked later (``plateau`` 0.12 within 20 %) and each hit's bounds the median of 
 neighbours (``consensus`` 0.02): precision at 5 0.586 (queries of s01–s03, where they were
 chosen, 0.580; of s04–s05, the check, 0.595) against plain subsequence DTW's 0.234 in the
 same run (0.558 / 0.537 / 0.590 without the plateau and the consensus, 0.522 before the
-per-stretch centring). Issue 19's target is 0.6: not met (docs/retrieval.md, "Subsequence
-search"), so the floor asserted here is the measured figure less a margin of a few stretches,
+per-stretch centring). With each stretch's distance weighted up when it moves less than the
+query (``stillness`` 0.3, chosen on s01–s03): 0.614 (s01–s03 0.613, s04–s05 0.615). Issue
+19's target is 0.6: met; the floor asserted is the target, just under the measured figures,
 with the lead over the baseline, on both parts.
 
 Bandai-Namco: dataset-2's clips assembled into 1.08 h of long takes with blended transitions
 (``mocap eval assemble-bandai``, in the test's temporary folder), every fourth clip a query
 against the takes of the other session groups. Measured 2026-12-22: 0.921 against the
-baseline's 0.864 (target ≥ 0.8; 0.914 without the plateau and the consensus).
+baseline's 0.864 (target ≥ 0.8; 0.914 without the plateau and the consensus; 0.918 with
+``stillness`` 0.3).
 """
 
 from __future__ import annotations
@@ -57,8 +59,8 @@ def test_utkinect_segments_found_inside_the_other_subjects_recordings(
                       "development": development, "check": check}))  # fmt: skip
     assert result["n_queries"] == 100 and len(result["recordings"]) == 10
     assert ours >= base + 0.2
-    assert ours >= 0.57  # a margin of a few stretches below the measured figures
-    assert development >= 0.56 and check >= 0.58
+    assert ours >= 0.6  # just under the measured 0.614 (issue 19's target)
+    assert development >= 0.6 and check >= 0.6
 
 
 def test_bandai_namco_clips_found_inside_assembled_long_takes(
