@@ -47,6 +47,7 @@ from indexer.subsequence_kernels import (
     running_sums,
     segment_means,
     stretch_dtw,
+    stretch_spreads,
 )
 from motion import skeleton
 from motion.normalise import NormalisedMotion
@@ -139,9 +140,9 @@ class SubsequenceParams:
         variance of the codes about their own mean over the query (σ_q) and over the stretch
         (σ_s, from running sums of the stored codes and their squared norms; the stance
         centring is a constant offset and leaves it unchanged). Applied wherever DTW scores a
-        stretch (the scan, a first stage's pool, the plateau neighbourhoods, ``refine``), so
-        it changes the ranking of the large-library path too but not which stretches its
-        first stage keeps. 0: off; body-part queries are not weighted.
+        stretch (the scan, a first stage's pool, the plateau neighbourhoods, ``refine``) and
+        on the fine segment costs that pick the large-library path's pool. 0: off; body-part
+        queries are not weighted.
     """
 
     scales: tuple[float, ...] = (0.7, 0.85, 1.0, 1.2, 1.45)
@@ -523,14 +524,7 @@ class StretchSearch:
                 block = block.reshape(m, self.store.dims)
                 np.cumsum(np.einsum("ij,ij->i", block, block), out=squares[at + 1 : at + 1 + m])
             self._square_sums = squares
-        a = sum_offsets[rows] + starts
-        b = a + lengths
-        mean = (sums[b] - sums[a]) / lengths[:, None]
-        out = (self._square_sums[b] - self._square_sums[a]) / lengths - np.einsum(
-            "ij,ij->i", mean, mean
-        )
-        result: FloatArray = np.maximum(out, 0.0)
-        return result
+        return stretch_spreads(sums, self._square_sums, sum_offsets[rows] + starts, lengths)
 
     def stillness_weights(
         self, query: FloatArray, rows: IntArray, starts: IntArray, lengths: IntArray
@@ -697,7 +691,9 @@ class StretchSearch:
         fine = fine_stage.scores(
             means(segments), yaw, bin_rad, n, fine_stage.sums.shape[1], stretches=(r, s, m)
         )
-        best = np.sort(np.argsort(fine, kind="stable")[: self.params.pool])
+        # whole-body DTW distances are weighted by stillness: the pool is picked under it too
+        ranked = fine * self.stillness_weights(query, r, s, m) if root is None else fine
+        best = np.sort(np.argsort(ranked, kind="stable")[: self.params.pool])
         no = np.zeros(best.shape[0], dtype=bool)
         return (
             np.concatenate([kept[:, 0], r[best]]),

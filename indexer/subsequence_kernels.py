@@ -429,6 +429,45 @@ class SegmentStage:
 _EMPTY = np.empty((0, 0))
 
 
+@numba.njit(cache=True, parallel=True, fastmath=True)
+def _spreads(
+    sums: FloatArray,
+    square_sums: FloatArray,
+    first: NDArray[np.int64],
+    lengths: NDArray[np.int64],
+    out: FloatArray,
+) -> None:  # pragma: no cover - jitted
+    """``out[i]``: the total variance of the codes of frames ``first[i] … first[i] +
+    lengths[i] − 1`` of the running sums (their mean squared norm less their mean's)."""
+    dims = sums.shape[1]
+    for i in numba.prange(first.shape[0]):
+        a, b, n = first[i], first[i] + lengths[i], float(lengths[i])
+        mean_sq = 0.0
+        for d in range(dims):
+            mean = (sums[b, d] - sums[a, d]) / n
+            mean_sq += mean * mean
+        out[i] = max((square_sums[b] - square_sums[a]) / n - mean_sq, 0.0)
+
+
+def stretch_spreads(
+    sums: FloatArray, square_sums: FloatArray, first: NDArray[np.int64], lengths: NDArray[np.int64]
+) -> FloatArray:
+    """σ² of every stretch from the running sums of its codes (``sums``, as
+    :func:`running_sums` lays them out) and of their squared norms (``square_sums``, the same
+    layout): ``first`` is each stretch's first line in them (its row's offset plus its start).
+    """
+    out = np.empty(first.shape[0])
+    if first.shape[0]:
+        _spreads(
+            sums,
+            np.ascontiguousarray(square_sums, dtype=np.float64),
+            np.ascontiguousarray(first, dtype=np.int64),
+            np.ascontiguousarray(lengths, dtype=np.int64),
+            out,
+        )
+    return out
+
+
 def running_sums(
     flat: AnyFloats, offsets: NDArray[np.int64], dims: int
 ) -> tuple[FloatArray, NDArray[np.int64], FloatArray]:
