@@ -25,7 +25,11 @@ consistent "style". The loop is compiled with numba.
 Gait-phase clock: the t > 3 conditionals also see ``(cos φ, sin φ, tempo)`` of a linear phase
 fitted to each training clip's dominant cycle (:func:`gait_phase`); when sampling, the clock runs
 at a tempo drawn within the training range, an exogenous driver that keeps the step cycle from
-decaying towards the mean pose.
+decaying towards the mean pose. With ``phase_anchor`` > 0 the ``t > 3`` mean functions of the
+joints and the root's pose are also pulled, by that share per frame, towards the takes' mean cycle
+at the clock's phase (a Fourier series of the phase fitted by least squares at ``fit``), while
+the draw's running coherence with that cycle is below ``phase_anchor_level``, so a free-running
+draw does not settle below the takes' amplitude (docs/synthesis.md, issue 16).
 
 Acceptance test (label-free, from the training clips' own statistics): the mean horizontal root
 speed over every 1-s window (step 0.5 s) of a sampled variant must lie within the range of the
@@ -171,6 +175,15 @@ def _clock_columns(angle: FloatArray, tempo: float, harmonics: int) -> FloatArra
     return np.stack(cols, axis=1)
 
 
+def _cycle_basis(angle: FloatArray, harmonics: int) -> FloatArray:
+    """The Fourier basis of the phase-indexed mean cycle: ``1, cos kφ, sin kφ`` for
+    k = 1…``harmonics``. Shape (n, 2·harmonics + 1)."""
+    cols = [np.ones(angle.size)]
+    for k in range(1, harmonics + 1):
+        cols += [np.cos(k * angle), np.sin(k * angle)]
+    return np.stack(cols, axis=1)
+
+
 def gait_phase(frames: list[FloatArray], cols: IntArray) -> tuple[FloatArray, FloatArray]:
     """A linear gait phase per clip: tempo (rad/frame) and phase at frame 0.
 
@@ -247,6 +260,28 @@ def _pose_coordinates(motion: Motion, s: Structure) -> FloatArray:
 
 
 @numba.njit(cache=True)
+def _anchor_moments(
+    frames: FloatArray,
+    t: int,
+    anchor: FloatArray,
+    anchor_gain: FloatArray,
+    anchor_c0: FloatArray,
+    out_idx: IntArray,
+    y_scale: FloatArray,
+) -> tuple[float, float]:  # pragma: no cover - jitted
+    """Frame ``t``'s cross moment of the draw with the mean cycle and the cycle's own (both
+    about the cycle's mean, outputs standardised, summed over the anchored outputs)."""
+    ed, dd = 0.0, 0.0
+    for o in range(anchor_gain.shape[0]):
+        if anchor_gain[o] > 0:
+            w = 1.0 / (y_scale[o] * y_scale[o])
+            dev = anchor[t, o] - anchor_c0[o]
+            ed += w * (frames[t, out_idx[o]] - anchor_c0[o]) * dev
+            dd += w * dev * dev
+    return ed, dd
+
+
+@numba.njit(cache=True)
 def _sample_loop(
     frames: FloatArray,
     start: int,
@@ -281,13 +316,32 @@ def _sample_loop(
     world_r: FloatArray,
     world_p: FloatArray,
     prev_p: FloatArray,
+    anchor: FloatArray,
+    anchor_gain: FloatArray,
+    anchor_c0: FloatArray,
+    anchor_track: FloatArray,
 ) -> None:  # pragma: no cover - jitted
     n_frames, width = frames.shape
     jm = modelled.shape[0]
     rp0 = 6 * jm
     lag = np.empty(2 * width)
     lat = np.empty(n_latent)
+    # the draw's running coherence with the mean cycle, s_ed / s_dd (its regression on it, 1
+    # over the takes' frames; anchor_track: rate, band, first frame, the cycle's mean energy,
+    # the level below which it is pulled; a draw starts at 1)
+    rate, band, level = anchor_track[0], anchor_track[1], anchor_track[4]
+    s_ed, s_dd = anchor_track[3], anchor_track[3]
+    scale = 1.0
+    if rate > 0:
+        for t in range(int(anchor_track[2]), start):
+            ed, dd = _anchor_moments(frames, t, anchor, anchor_gain, anchor_c0, out_idx, y_scale)
+            s_ed += rate * (ed - s_ed)
+            s_dd += rate * (dd - s_dd)
     for t in range(start, n_frames):
+        if rate > 0:
+            # pulled in proportion to the deficit, fully from ``band`` below the takes' cycle
+            coherence = s_ed / s_dd if s_dd > 0 else 1.0
+            scale = min(1.0, max(0.0, (level - coherence) / band))
         lag[:width] = frames[t - 1]
         lag[width:] = frames[t - 2]
         for u in range(in_off.shape[0] - 1):
@@ -314,8 +368,15 @@ def _sample_loop(
                 f = 0.0
                 for p in range(n_latent):
                     f += phi_flat[(oa + d) * n_latent + p] * lat[p]
-                f += noise_sd[oa + d] * xi[t, oa + d]
-                frames[t, out_idx[oa + d]] = y_mean[oa + d] + y_scale[oa + d] * f
+                mean = y_mean[oa + d] + y_scale[oa + d] * f
+                # the phase anchor: the mean pulled towards the takes' mean cycle at the clock
+                mean += scale * anchor_gain[oa + d] * (anchor[t, oa + d] - mean)
+                noise = y_scale[oa + d] * noise_sd[oa + d] * xi[t, oa + d]
+                frames[t, out_idx[oa + d]] = mean + noise
+        if rate > 0:
+            ed, dd = _anchor_moments(frames, t, anchor, anchor_gain, anchor_c0, out_idx, y_scale)
+            s_ed += rate * (ed - s_ed)
+            s_dd += rate * (dd - s_dd)
         # Root: integrate the motion in the previous heading frame.
         dx, dz, dyaw = frames[t, rp0 + 4], frames[t, rp0 + 5], frames[t, rp0 + 6]
         c, s = np.cos(yaw[t - 1]), np.sin(yaw[t - 1])
@@ -481,6 +542,28 @@ class MotionSynthesisModel(Estimator):
         Harmonics of the clock's phase among the inputs (``cos kφ, sin kφ``, k = 1…H): a gait's
         pelvis and feet move at two and three times the stride rate, which a smooth function
         of ``(cos φ, sin φ)`` alone does not reach.
+    phase_anchor : float
+        Share (per frame) by which every ``t > 3`` mean function of the joints and of the root's
+        pose is pulled towards the takes' mean cycle at the clock's phase (``anchor_coef_``, a
+        least-squares Fourier series of ``phase_anchor_harmonics`` harmonics of the phase over
+        the training frames) before the noise is added: a restoring term against the free-
+        running draw settling below the takes' amplitude (0: off; docs/synthesis.md, issue 16).
+        Needs the clock (``phase_weight`` > 0); a bundle without the cycle loads with it off.
+        Measured on run_normal (seeds 0–4, with the tracking defaults): ``pca1_std_ratio``
+        0.88–0.93 → 0.97–1.00, 10× variants 0.89 → 0.98–1.00 with their pace in range; a
+        constant pull (``phase_anchor_band=0``) also takes walk_normal's novelty (variation
+        1.7× → 1.2× the takes' at 0.05).
+    phase_anchor_harmonics : int
+        Harmonics of the mean cycle the anchor pulls towards.
+    phase_anchor_band : float
+        With ``phase_anchor_band`` b > 0 the pull follows the draw's running coherence with the
+        mean cycle: its regression on the cycle (standardised anchored outputs, moments averaged
+        exponentially over about one gait cycle; 1 over the takes' frames): no pull at
+        ``phase_anchor_level`` or above, the full ``phase_anchor`` from b below it, linear
+        between (0: the full pull at every frame).
+    phase_anchor_level : float
+        The coherence below which a tracked anchor pulls (0.9: a walk's draws, at the takes'
+        amplitude, are hardly pulled, a run's settling ones are).
     accept_margin : float
         Relative widening of the training clips' range of 1-s window root speeds within which a
         sampled variant's window speeds must lie (see the module docstring).
@@ -578,6 +661,10 @@ class MotionSynthesisModel(Estimator):
         n_restarts: int = 1,
         phase_weight: float = 0.25,
         phase_harmonics: int = 1,
+        phase_anchor: float = 0.2,
+        phase_anchor_harmonics: int = 4,
+        phase_anchor_band: float = 0.1,
+        phase_anchor_level: float = 0.9,
         accept_margin: float = 0.1,
         accept_retries: int = 5,
         accept_pace_margin: float = 0.03,
@@ -611,6 +698,10 @@ class MotionSynthesisModel(Estimator):
         self.n_restarts = n_restarts
         self.phase_weight = phase_weight
         self.phase_harmonics = phase_harmonics
+        self.phase_anchor = phase_anchor
+        self.phase_anchor_harmonics = phase_anchor_harmonics
+        self.phase_anchor_band = phase_anchor_band
+        self.phase_anchor_level = phase_anchor_level
         self.accept_retries = accept_retries
         self.n_latent = n_latent
         self.exact_max = exact_max
@@ -753,6 +844,7 @@ class MotionSynthesisModel(Estimator):
         ]
         self.pace_range_ = (float(min(pace)), float(max(pace)))
         self._fit_amplitude(frames)
+        self.anchor_coef_: FloatArray | None = self.fit_cycle(frames)
         speeds = np.concatenate([self.window_speeds(f) for f in frames])
         self.speed_range_ = (float(speeds.min()), float(speeds.max()))
         self._pack()
@@ -774,6 +866,58 @@ class MotionSynthesisModel(Estimator):
             float(min(spreads)),
             float(max(spreads)),
         )
+
+    def fit_cycle(self, frames: list[FloatArray]) -> FloatArray | None:
+        """The takes' mean cycle: every ``t > 3`` output (in the packed order of the compiled
+        loop) as a Fourier series of the clock's phase, least squares over the training frames
+        (frame vectors with their clock columns). Shape (2·``phase_anchor_harmonics`` + 1,
+        outputs); None without the clock."""
+        if self.phase_weight <= 0:
+            return None
+        out = np.concatenate([u.out for u in self.units_])
+        c0 = self.width_ - (2 * self.phase_harmonics + 1)
+        allf = np.concatenate(frames)
+        basis = _cycle_basis(
+            np.arctan2(allf[:, c0 + 1], allf[:, c0]), max(0, self.phase_anchor_harmonics)
+        )
+        coef, *_ = np.linalg.lstsq(basis, allf[:, out], rcond=None)
+        result: FloatArray = np.asarray(coef, dtype=np.float64)
+        return result
+
+    def _anchor(
+        self, frames: FloatArray, begin: int
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """The compiled loop's anchor for drawing ``frames`` (T, width) from ``begin`` on: the
+        mean cycle at the clock's phase (T, outputs), the gain per output (zero for the root's
+        motion, and everywhere when the anchor is off), the cycle's mean (outputs) and the
+        tracking of the draw's coherence with the cycle ``(rate, band, first frame, the cycle's
+        mean energy, level)`` (rate 0: the gain is constant; see ``phase_anchor_band``)."""
+        n_out = int(self._packed["out_off"][-1])
+        coef = getattr(self, "anchor_coef_", None)
+        off = np.zeros(5)
+        if self.phase_anchor <= 0 or coef is None or self.phase_weight <= 0:
+            return np.zeros((frames.shape[0], n_out)), np.zeros(n_out), np.zeros(n_out), off
+        c0 = self.width_ - (2 * self.phase_harmonics + 1)
+        angle = np.arctan2(frames[:, c0 + 1], frames[:, c0])
+        harmonics = (coef.shape[0] - 1) // 2
+        anchor = np.ascontiguousarray(_cycle_basis(angle, harmonics) @ coef)
+        gain = np.full(n_out, float(self.phase_anchor))
+        offset = 0
+        for unit in self.units_:
+            if unit.name == "root_motion":
+                gain[offset : offset + unit.out.size] = 0.0
+            offset += unit.out.size
+        track = off
+        if self.phase_anchor_band > 0:
+            cycle = 2.0 * math.pi / max(float(np.abs(self.phase_tempo_).mean()), 1e-6)
+            w = np.where(gain > 0, 1.0 / self._packed["y_scale"] ** 2, 0.0)
+            # the mean of Σ w (cycle − its mean)² over a period: half the harmonics' power
+            energy = 0.5 * float((w * (coef[1:] ** 2).sum(0)).sum())
+            first = max(3, begin - round(3 * cycle))
+            track = np.array(
+                [1.0 / cycle, self.phase_anchor_band, first, energy, self.phase_anchor_level]
+            )
+        return anchor, gain, np.ascontiguousarray(coef[0]), track
 
     def _amplitude(self, pose: FloatArray, *, settle: bool) -> float:
         """The spread (cm) of the training pose's first principal component over pose
@@ -1046,6 +1190,7 @@ class MotionSynthesisModel(Estimator):
         kinematic state (``world_r``, ``world_p``) is that of frame ``begin − 1``."""
         s = self.structure_
         k = self._packed
+        anchor, gain, c0, track = self._anchor(frames[:end], begin)
         beta_flat = np.concatenate([b.ravel() for b in betas])
         beta_off = np.concatenate([[0], np.cumsum([b.size for b in betas])[:-1]]).astype(np.int64)
         _sample_loop(
@@ -1082,6 +1227,10 @@ class MotionSynthesisModel(Estimator):
             motion["world_r"],
             motion["world_p"],
             np.zeros((s.n_modelled, 3)),
+            anchor,
+            gain,
+            c0,
+            track,
         )
 
     def motion_from_frames(self, frames: FloatArray) -> Motion:
@@ -1490,6 +1639,9 @@ class MotionSynthesisModel(Estimator):
         for key, value in self.start_mean_.items():
             arrays[f"start_mean:{key}"] = value
             arrays[f"start_std:{key}"] = self.start_std_[key]
+        coef = getattr(self, "anchor_coef_", None)
+        if coef is not None:
+            arrays["anchor_coef"] = coef
         meta.update(
             params=self.get_params(),
             starts=self.starts_,
@@ -1531,8 +1683,9 @@ class MotionSynthesisModel(Estimator):
             raise ModelFileError("model file not found", file=path)
         try:
             meta, arrays = load_bundle(path, fmt=MODEL_FORMAT, version=MODEL_VERSION)
-            # phase_harmonics is newer than the bundle version: older bundles had one.
-            model = cls(**{"phase_harmonics": 1, **meta["params"]})
+            # phase_harmonics and the phase anchor are newer than the bundle version: older
+            # bundles had one harmonic and no anchor.
+            model = cls(**{"phase_harmonics": 1, "phase_anchor": 0.0, **meta["params"]})
             s = Structure.from_bundle(meta, arrays)
             model.structure_ = s
             model.width_, model.units_ = _layout(s, model.phase_harmonics)
@@ -1567,6 +1720,9 @@ class MotionSynthesisModel(Estimator):
             model.noise_frames_, model.smooth_frames_ = map(float, meta["smoothness"])
             model.phase_tempo_ = np.asarray(meta["phase_tempo"], dtype=np.float64)
             model.phase_start_ = np.asarray(meta["phase_start"], dtype=np.float64)
+            # bundles before the phase anchor: no mean cycle, the anchor stays off
+            coef = arrays.get("anchor_coef")
+            model.anchor_coef_ = None if coef is None else np.asarray(coef, dtype=np.float64)
             expected = {f"{u.name}/{st}" for u in model.units_ for st in (2, 3, 4)}
             expected |= {f"{u.name}/1" for u in model.units_ if u.anc.size}
             if set(model.models_) != expected or set(model.start_mean_) != {

@@ -336,3 +336,89 @@ def test_acceptance_test_asks_the_takes_amplitude(
     assert old.amplitude_range_ is None
     old.set_params(accept_amplitude_margin=0.0)
     assert old.acceptance_violation(damped) == pytest.approx(off, abs=1e-9)
+
+
+def test_phase_anchor_pulls_the_draw_to_the_takes_cycle(
+    model: MotionSynthesisModel, walk_clips: list[BvhClip]
+) -> None:
+    _, _, _, _, frames = model.training_frames(walk_clips)
+    coef = model.anchor_coef_
+    assert coef is not None
+    out = np.concatenate([u.out for u in model.units_])
+    assert coef.shape == (2 * model.phase_anchor_harmonics + 1, out.size)
+    # the mean cycle reproduces the takes' mean over the phase and explains part of the swing
+    allf = np.concatenate(frames)
+    np.testing.assert_allclose(coef[0], allf[:, out].mean(0), atol=0.2 * allf[:, out].std(0).max())
+    saved = (model.phase_anchor, model.phase_anchor_band)
+    try:
+        n = 90
+        model.set_params(phase_anchor=0.0)
+        off = model.sample_motion(n, np.random.default_rng(4)).frames
+        # the mean function replaced by the cycle at every frame
+        model.set_params(phase_anchor=1.0, phase_anchor_band=0.0)
+        full = model.sample_motion(n, np.random.default_rng(4)).frames
+    finally:
+        model.set_params(phase_anchor=saved[0], phase_anchor_band=saved[1])
+    anchor, gain, _, _ = model._anchor(full, 3)
+    root_motion = next(i for i, u in enumerate(model.units_) if u.name == "root_motion")
+    offsets = np.cumsum([0] + [u.out.size for u in model.units_])
+    assert np.all(gain[offsets[root_motion] : offsets[root_motion + 1]] == 0)
+    joints = slice(offsets[2], offsets[-1])
+    # with gain 1 a joint's draw is the cycle plus the (learned, coloured) noise only
+    resid_full = np.abs(full[3:, out][:, joints] - anchor[3:, joints]).mean()
+    resid_off = np.abs(off[3:, out][:, joints] - model._anchor(off, 3)[0][3:, joints]).mean()
+    assert resid_full < resid_off
+    assert np.isfinite(full).all()
+
+
+def test_a_bundle_without_the_cycle_loads_with_the_anchor_off(
+    walk_clips: list[BvhClip], tmp_path: Path
+) -> None:
+    import json
+
+    first = MotionSynthesisModel(**FAST, phase_anchor=0.0).fit(walk_clips)
+    path = first.save(tmp_path / "m.npz")
+    with np.load(path) as data:
+        arrays = {k: data[k] for k in data.files if k != "anchor_coef"}
+    meta = json.loads(str(arrays["meta"]))
+    for key in ("phase_anchor", "phase_anchor_harmonics"):
+        del meta["params"][key]  # as written before the parameters existed
+    arrays["meta"] = np.array(json.dumps(meta))
+    np.savez(tmp_path / "old.npz", **arrays)
+    old = MotionSynthesisModel.load(tmp_path / "old.npz")
+    assert old.anchor_coef_ is None and old.phase_anchor == 0.0
+    old.set_params(phase_anchor=0.5)  # no cycle: nothing to pull towards
+    np.testing.assert_allclose(
+        old.sample(30, np.random.default_rng(2)).values,
+        first.sample(30, np.random.default_rng(2)).values,
+    )
+    again = MotionSynthesisModel.load(path)
+    saved, loaded = first.anchor_coef_, again.anchor_coef_
+    assert saved is not None and loaded is not None
+    np.testing.assert_allclose(loaded, saved)
+
+
+def test_a_tracked_anchor_pulls_below_its_level_only(model: MotionSynthesisModel) -> None:
+    saved = (model.phase_anchor, model.phase_anchor_band, model.phase_anchor_level)
+    settings = {
+        "off": (0.0, 0.0, 1.0),
+        "constant": (0.3, 0.0, 1.0),
+        "always": (0.3, 0.05, 1e3),  # the coherence is always far below the level
+        "never": (0.3, 0.05, -1e3),
+        "tracked": (0.3, 0.05, 1.0),
+    }
+    draws = {}
+    try:
+        for key, (gain, band, level) in settings.items():
+            model.set_params(phase_anchor=gain, phase_anchor_band=band, phase_anchor_level=level)
+            draws[key] = model.sample_motion(60, np.random.default_rng(3)).frames
+        _, _, _, track = model._anchor(draws["tracked"], 3)
+    finally:
+        model.set_params(
+            phase_anchor=saved[0], phase_anchor_band=saved[1], phase_anchor_level=saved[2]
+        )
+    assert track[0] > 0 and track[1] == pytest.approx(0.05) and track[3] > 0
+    np.testing.assert_allclose(draws["always"], draws["constant"])
+    np.testing.assert_allclose(draws["never"], draws["off"])
+    assert np.isfinite(draws["tracked"]).all()
+    np.testing.assert_allclose(draws["tracked"][:3], draws["off"][:3])

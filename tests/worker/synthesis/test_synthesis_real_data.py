@@ -91,10 +91,9 @@ def _realism(kind: str, seed: int, report: dict[str, Any]) -> None:
     for key in REACHED[kind]:
         assert targets[key], (key, targets)
     # Not reached (docs/synthesis.md, "Issue 16"): run's pace for every variant (one of 20 at
-    # seeds 2-4 below the takes' range: 277-288 cm/s against 291), run's amplitude
-    # (0.88-0.92 against the target 0.95) and the two-sample accuracy of both sets (0.76-0.88
-    # against 0.65; takes against takes 0.60-0.62 / 0.77): asserted where they are, so that a
-    # regression shows.
+    # seed 4 below the takes' range with the phase anchor: 288 cm/s against 291) and the
+    # two-sample accuracy of both sets (0.74-0.85 against 0.65; takes against takes
+    # 0.60-0.62 / 0.77): asserted where they are, so that a regression shows.
     assert speed["share_in_range"] >= 0.95
     assert report["pca1_std_ratio"] >= 0.85
     assert two["variants"]["accuracy"] <= 0.95
@@ -109,7 +108,8 @@ REACHED: dict[str, list[str]] = {
         "jerk_ratio_0.85_1.15",
         "foot_slide_le_training",
     ],
-    "run": [*NOVELTY, "jerk_ratio_0.85_1.15", "foot_slide_le_training"],
+    # the amplitude since the phase anchor (0.88-0.93 before it, 0.97-1.00 with it, seeds 0-4)
+    "run": [*NOVELTY, "pca1_std_ratio_ge_0.95", "jerk_ratio_0.85_1.15", "foot_slide_le_training"],
 }
 """Issue 16's targets (``realism_targets``) that the model reaches on each set."""
 
@@ -142,9 +142,8 @@ def _long_and_loop(kind: str, report: dict[str, Any]) -> None:
         assert long["targets"][key], (key, long["targets"])
     for key in LOOP_REACHED[kind]:
         assert loop["targets"][key], (key, loop["targets"])
-    # Not reached (docs): walk: one tenth of 50 a little under the takes' range ±5 %; run: 9
-    # pieces of 50 whose every draw failed the acceptance test (0.84 of the tenths in range),
-    # the amplitude and the sliding of the long run variants, the loops' pace (17 of 20); both:
+    # Not reached (docs): walk: one tenth of 50 a little under the takes' range ±5 % (before
+    # the phase anchor; all 50 in range with it); run: the loops' pace (19 of 20); both:
     # the two-sample accuracy (as for the variants of the takes' length), and the loops' seams
     # against the takes' 99th-percentile step. The seams are steps of the cleaned motion
     # itself (the clean-up of a loop is periodic: its tripled copy repeats to 0.00 cm), at the
@@ -167,6 +166,9 @@ LONG_REACHED: dict[str, list[str]] = {
     "run": [
         "heading_drift_le_takes_plus_5deg", "height_drift_le_takes_plus_2cm", "redraws_not_growing",
         "jerk_ratio_0.85_1.15", *NOVELTY,
+        # since the phase anchor: the long run variants keep the takes' amplitude (0.885 ->
+        # 0.997 at seed 0), their pace (tenths in range 0.84 -> 1.00) and their sliding
+        "pca1_std_ratio_ge_0.95", "pace_all_parts_in_range_5pc", "foot_slide_le_training",
     ],
 }  # fmt: skip
 LOOP_REACHED: dict[str, list[str]] = {
