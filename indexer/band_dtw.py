@@ -35,19 +35,27 @@ _NO_LIMIT = 1e100
 
 
 @numba.njit(cache=True, nogil=True, fastmath=True)
-def _band_dtw(
+def shifted_band_dtw(
     a: FloatArray,
+    shift: FloatArray,
     b: AnyFloats,
     window: int,
     squared: bool,
     weights: FloatArray,
-    limit: float = _INF,
+    limit: float,
+    prev: FloatArray,
+    cur: FloatArray,
 ) -> float:  # pragma: no cover - jitted
-    """The banded DTW distance, or, once it is sure to exceed ``limit``, a lower bound of it
-    that exceeds ``limit`` (early abandoning: every path crosses every row, and the step
-    costs are ≥ 0, so a row's cheapest cell bounds the total from below)."""
+    """The banded DTW distance of ``a + shift`` (n, D; ``shift`` (D,)) against ``b`` (m, D),
+    or, once it is sure to exceed ``limit``, a lower bound of it that exceeds ``limit`` (early
+    abandoning: every path crosses every row, and the step costs are ≥ 0, so a row's cheapest
+    cell bounds the total from below). ``prev`` and ``cur``: scratch of m + 1 each.
+
+    The one cell loop of every DTW kernel here and in :mod:`indexer.subsequence_kernels`.
+    """
     weighted = weights.shape[0] > 0
     n, m = a.shape[0], b.shape[0]
+    dims = a.shape[1]
     if limit < 0.0:
         return 0.0
     # The limit on the row totals, a hair above the distance's so that rounding never
@@ -58,8 +66,6 @@ def _band_dtw(
         cap = limit * limit * (n + m) * (1.0 + 1e-9) + 1e-300
     else:
         cap = limit * (n + m) * (1.0 + 1e-9) + 1e-300
-    prev = np.empty(m + 1)
-    cur = np.empty(m + 1)
     prev[0] = 0.0
     prev_lo, prev_hi = 0, 0
     for i in range(1, n + 1):
@@ -77,13 +83,13 @@ def _band_dtw(
                 best = prev[j]
             d = 0.0
             if weighted:
-                for k in range(a.shape[1]):
-                    t = a[i - 1, k] - b[j - 1, k]
+                for k in range(dims):
+                    t = a[i - 1, k] + shift[k] - b[j - 1, k]
                     d += weights[i - 1, k] * t * t
                 d = max(d, 0.0)  # negative weights (weighted_steps) may round below zero
             else:
-                for k in range(a.shape[1]):
-                    t = a[i - 1, k] - b[j - 1, k]
+                for k in range(dims):
+                    t = a[i - 1, k] + shift[k] - b[j - 1, k]
                     d += t * t
             cur[j] = (d if squared else np.sqrt(d)) + best
             left = cur[j]
@@ -95,6 +101,21 @@ def _band_dtw(
     if squared:
         return float(np.sqrt(prev[m] / (n + m)))
     return float(prev[m] / (n + m))
+
+
+@numba.njit(cache=True, nogil=True, fastmath=True)
+def _band_dtw(
+    a: FloatArray,
+    b: AnyFloats,
+    window: int,
+    squared: bool,
+    weights: FloatArray,
+    limit: float = _INF,
+) -> float:  # pragma: no cover - jitted
+    """:func:`shifted_band_dtw` of ``a`` itself, with its own scratch."""
+    scratch = np.empty((2, b.shape[0] + 1))
+    shift = np.zeros(a.shape[1])
+    return shifted_band_dtw(a, shift, b, window, squared, weights, limit, scratch[0], scratch[1])
 
 
 @numba.njit(cache=True, nogil=True, fastmath=True)

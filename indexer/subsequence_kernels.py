@@ -11,8 +11,8 @@ code space is a constant offset of the stretch, computed from running sums of it
 
 (C_legs: the PCA components' leg columns; s: the encoder's ``stance_centring``). Comparing
 ``b_j − δ`` with ``a_i`` is comparing ``b_j`` with ``a_i + δ``: the offset moves to the query.
-The cost is the same banded DTW as :func:`indexer.band_dtw.band_dtw` (squared step cost,
-√(total / (n + m))), checked against it in the tests.
+The cost is the same banded DTW as :func:`indexer.band_dtw.band_dtw`, the same kernel
+(:func:`indexer.band_dtw.shifted_band_dtw`; squared step cost, √(total / (n + m))).
 
 The first stage of a large library (:meth:`indexer.subsequence.StretchSearch.candidates`)
 ranks stretches by a segment cost instead (:class:`SegmentStage`): the stretch cut into a
@@ -31,55 +31,11 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from indexer.band_dtw import shifted_band_dtw
+
 FloatArray = NDArray[np.float64]
 AnyFloats = NDArray[np.floating[Any]]
 _INF = 1e300
-
-
-@numba.njit(cache=True, nogil=True, fastmath=True)
-def _shifted_dtw(
-    a: FloatArray,
-    shift: FloatArray,
-    b: AnyFloats,
-    window: int,
-    squared: bool,
-    weights: FloatArray,
-    prev: FloatArray,
-    cur: FloatArray,
-) -> float:  # pragma: no cover - jitted
-    """Banded DTW of ``a + shift`` (n, D) against ``b`` (m, D); ``prev``/``cur``: m + 1 scratch."""
-    weighted = weights.shape[0] > 0
-    n, m = a.shape[0], b.shape[0]
-    dims = a.shape[1]
-    prev[0] = 0.0
-    prev_lo, prev_hi = 0, 0
-    for i in range(1, n + 1):
-        lo = max(1, ((i - 1) * m) // n + 1 - window)
-        hi = min(m, (i * m + n - 1) // n + window)
-        left = _INF
-        for j in range(lo, hi + 1):
-            best = left
-            if prev_lo <= j - 1 <= prev_hi and prev[j - 1] < best:
-                best = prev[j - 1]
-            if prev_lo <= j <= prev_hi and prev[j] < best:
-                best = prev[j]
-            d = 0.0
-            if weighted:
-                for k in range(dims):
-                    t = a[i - 1, k] + shift[k] - b[j - 1, k]
-                    d += weights[i - 1, k] * t * t
-                d = max(d, 0.0)
-            else:
-                for k in range(dims):
-                    t = a[i - 1, k] + shift[k] - b[j - 1, k]
-                    d += t * t
-            cur[j] = (d if squared else np.sqrt(d)) + best
-            left = cur[j]
-        prev, cur = cur, prev
-        prev_lo, prev_hi = lo, hi
-    if squared:
-        return float(np.sqrt(prev[m] / (n + m)))
-    return float(prev[m] / (n + m))
 
 
 @numba.njit(cache=True, parallel=True)
@@ -150,8 +106,8 @@ def _stretches(
                     for j in range(dims):
                         acc += part[f, j] * basis[j, e]
                     part[f, dims + e] = acc
-            out[i] = _shifted_dtw(
-                queries[which[i]], shift, part[:length], window, squared, weights, prev, cur
+            out[i] = shifted_band_dtw(
+                queries[which[i]], shift, part[:length], window, squared, weights, _INF, prev, cur
             )
     return out
 
