@@ -143,7 +143,11 @@ def windows(seq: FloatArray, fps: float, seconds: float = WINDOW_S) -> FloatArra
 
 def _classifiers(random_state: int, n_components: int = 20) -> dict[str, Any]:
     """Both classifiers see the windows standardised and reduced by PCA (the windows have
-    ~1,900 values and the folds a few hundred rows)."""
+    ~1,900 values and the folds a few hundred rows), and weight the two classes equally in
+    training (``class_weight="balanced"``): the score is a balanced accuracy, and trained
+    unweighted on a majority of one class's windows (a 10× variant gives ten times a take's
+    windows) both classifiers lean towards that class and the score towards 0.5 however
+    different the sets are (docs/synthesis.md, "The two-sample test's class balance")."""
     from sklearn.decomposition import PCA
     from sklearn.ensemble import RandomForestClassifier
     from sklearn.linear_model import LogisticRegression
@@ -154,11 +158,17 @@ def _classifiers(random_state: int, n_components: int = 20) -> dict[str, Any]:
         return [StandardScaler(), PCA(n_components=n_components, random_state=random_state)]
 
     return {
-        "logistic": make_pipeline(*reduce(), LogisticRegression(C=1.0, max_iter=2000)),
+        "logistic": make_pipeline(
+            *reduce(), LogisticRegression(C=1.0, max_iter=2000, class_weight="balanced")
+        ),
         "forest": make_pipeline(
             *reduce(),
             RandomForestClassifier(
-                n_estimators=100, min_samples_leaf=2, random_state=random_state, n_jobs=1
+                n_estimators=100,
+                min_samples_leaf=2,
+                class_weight="balanced",
+                random_state=random_state,
+                n_jobs=1,
             ),
         ),
     }
@@ -179,7 +189,8 @@ def two_sample_accuracy(
     regression; a random forest of 100 trees) are cross-validated with grouped folds (every
     window of a clip in the same fold, so a clip's windows are never recognised by their
     overlap) and scored by balanced accuracy (the two classes may have different numbers of
-    windows).
+    windows); both are trained with the classes weighted equally, so that the larger set's
+    share of the windows does not pull the score towards 0.5.
 
     Parameters
     ----------

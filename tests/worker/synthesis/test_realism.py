@@ -84,6 +84,20 @@ def test_two_sample_test_tells_different_motions_apart_and_not_alike() -> None:
     assert halves["accuracy"] < 0.75
 
 
+def test_two_sample_test_is_not_pulled_to_chance_by_a_longer_set() -> None:
+    # The same offset motion as eight short clips and as eight clips eight times as long: the
+    # long set's windows outnumber the real ones 8 to 1; trained unweighted, both classifiers
+    # leaned towards it and scored 0.60 (against 0.91 for the short set).
+    rng = np.random.default_rng(3)
+    real = [_smooth_process(rng, 90, 4, 1.0) for _ in range(8)]
+    short = [_smooth_process(rng, 90, 4, 1.0) + 0.1 for _ in range(8)]
+    long = [_smooth_process(rng, 720, 4, 1.0) + 0.1 for _ in range(8)]
+    assert two_sample_accuracy(real, short, 15.0)["accuracy"] > 0.85
+    r = two_sample_accuracy(real, long, 15.0)
+    assert r["windows_other"] > 7 * r["windows_real"]
+    assert r["accuracy"] > 0.68
+
+
 def test_realism_measures_on_generated_walks(walk_clips: list[BvhClip]) -> None:
     from worker.synthesis.baselines import perlin_variant
     from worker.synthesis.evaluation import realism_measures

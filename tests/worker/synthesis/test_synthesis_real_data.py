@@ -92,8 +92,9 @@ def _realism(kind: str, seed: int, report: dict[str, Any]) -> None:
         assert targets[key], (key, targets)
     # Not reached (docs/synthesis.md, "Issue 16"): run's pace for every variant (one of 20 at
     # seed 4 below the takes' range with the phase anchor: 288 cm/s against 291) and the
-    # two-sample accuracy of both sets (0.74-0.85 against 0.65; takes against takes
-    # 0.60-0.62 / 0.77): asserted where they are, so that a regression shows.
+    # two-sample accuracy of both sets (0.79-0.92 with the classes weighted, against 0.65;
+    # takes against takes 0.56-0.68 / 0.76): asserted where they are, so that a regression
+    # shows.
     assert speed["share_in_range"] >= 0.95
     assert report["pca1_std_ratio"] >= 0.85
     assert two["variants"]["accuracy"] <= 0.95
