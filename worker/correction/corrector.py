@@ -25,8 +25,10 @@ thesis's form, "quadratic"). M = X + Y then gets the subject's bone lengths (est
 from tracked bones of the input, or with ``lengths_from_output`` of the corrected poses) by
 :func:`project_lengths`, which moves the less reliable end of each bone (not part of the thesis;
 ``length_iterations=0`` switches it off), and is mapped back out of the body frame (rotation and
-root translation undone, an exact rigid map) to camera-space metres. With ``floor_from_input``
-(the default) no foot or ankle then ends lower than the lowest one the sensor reported.
+root translation undone, an exact rigid map) to camera-space metres. With ``angles_from_input``
+(the default) an elbow or knee is kept inside the joint limits the sensor's frame kept
+(:func:`limit_angles`, before the map), and with ``floor_from_input`` (the default) no foot or
+ankle then ends lower than the lowest one the sensor reported.
 
 Robustness: joints that are NaN, exactly (0, 0, 0) or not tracked are *missing*; they are filled
 before normalisation (from the previous reconstruction, carried with the root; at the start of a
@@ -214,6 +216,13 @@ class CorrectorSettings:
     floor_from_input: bool = True
     """Do no harm at the floor: no corrected foot or ankle ends lower (camera y) than the lowest
     foot or ankle the sensor reported in that frame."""
+    length_mobility_floor: float = 0.05
+    """Least mobility (1 − trust) of a joint in :func:`project_lengths`: the share of a bone's
+    length error a fully trusted joint still takes from an untrusted neighbour."""
+    angles_from_input: bool = True
+    """Do no harm at the joint limits (:func:`limit_angles`): an elbow or knee the correction
+    folded or bent backwards past a limit the sensor's frame kept (or broke less) is moved just
+    inside it (the sensor's own frame sets how far out it may stay)."""
 
 
 def reacquire_gain(since_seen: NDArray[np.integer], frames: int, ramp: bool) -> FloatArray:
@@ -232,13 +241,17 @@ def reacquire_gain(since_seen: NDArray[np.integer], frames: int, ramp: bool) -> 
 
 
 def project_lengths(
-    pose: FloatArray, lengths: FloatArray, mobility: FloatArray, iterations: int
+    pose: FloatArray,
+    lengths: FloatArray,
+    mobility: FloatArray,
+    iterations: int,
+    floor: float = 0.05,
 ) -> FloatArray:
     """Give the bones the subject's lengths, moving the less reliable end of each bone more.
 
     Gauss-Seidel passes over the bones from the root; a bone's length error is shared between
-    its two joints in proportion to their ``mobility`` (1 − reliability, floored at 0.05), so
-    reliable joints stay near their observation and errors do not travel down a chain.
+    its two joints in proportion to their ``mobility`` (1 − reliability, floored at ``floor``),
+    so reliable joints stay near their observation and errors do not travel down a chain.
 
     Parameters
     ----------
@@ -246,13 +259,15 @@ def project_lengths(
     lengths : ndarray of shape (19,)
     mobility : ndarray of shape (20,)
     iterations : int
+    floor : float
+        Least mobility of a joint (a fully trusted joint still takes this share).
 
     Returns
     -------
     ndarray of shape (1, 20, 3)
     """
     out = np.ascontiguousarray(pose[0], dtype=np.float64).copy()
-    _project(out, np.asarray(lengths, dtype=np.float64), np.maximum(mobility, 0.05), iterations)
+    _project(out, np.asarray(lengths, dtype=np.float64), np.maximum(mobility, floor), iterations)
     return out[None]
 
 
@@ -301,6 +316,154 @@ _HIP_LEFT, _HIP_RIGHT = _L["HipLeft"], _L["HipRight"]
 _SIDE_JOINTS = np.array([*LEG_PAIRS[:2].ravel(), _HIP_LEFT, _HIP_RIGHT], dtype=np.intp)
 FEET = np.array([_L[n] for n in ("FootLeft", "FootRight", "AnkleLeft", "AnkleRight")])
 """The joints whose height the floor checks read."""
+
+MIN_INTERIOR_DEG = 25.0
+"""Joint limit of the elbows and knees: the least interior angle (degrees) between the two
+segments; under it they are folded through each other."""
+KNEE_BACK_CM = 5.0
+"""Joint limit of the knees: how far (cm) a knee may lie behind the hip–ankle line in the body
+frame (facing +Z) before it counts as bent backwards (hyperextended)."""
+HINGE_CHAINS = np.array(
+    [
+        (_L[a + side], _L[b + side], _L[c + side], _L[d + side])
+        for side in ("Left", "Right")
+        for a, b, c, d in (("Shoulder", "Elbow", "Wrist", "Hand"), ("Hip", "Knee", "Ankle", "Foot"))
+    ],
+    dtype=np.intp,
+)
+"""(parent, hinge, child, the child's child) of the elbows and knees, shape (4, 4)."""
+HINGES: tuple[tuple[int, int, int], ...] = tuple(
+    (int(a), int(b), int(c)) for a, b, c, _ in HINGE_CHAINS
+)
+"""(parent, hinge, child) joints of the elbows and knees."""
+_KNEE_HINGE = np.array([skeleton.JOINTS[b].startswith("Knee") for _, b, _, _ in HINGE_CHAINS])
+ANGLE_MARGIN_DEG = 0.5
+""":func:`limit_angles` aims this far (degrees) inside the fold limit."""
+KNEE_MARGIN_CM = 0.25
+""":func:`limit_angles` aims this far (cm) inside the knee's backward limit."""
+
+
+def limit_angles(
+    corrected: FloatArray, observed: FloatArray, present: NDArray[np.bool_]
+) -> NDArray[np.bool_]:
+    """Do no harm at the joint limits: move a hinge that breaks a limit the sensor's frame did
+    not break (or broke less) just inside it, in place.
+
+    Where an elbow or knee of ``corrected`` is folded under :data:`MIN_INTERIOR_DEG` or a knee
+    is more than :data:`KNEE_BACK_CM` behind the hip–ankle line (the limits of
+    :func:`~worker.correction.plausibility.joint_angle_violations`), by more than in
+    ``observed``, it gets the least move that puts it back inside (by :data:`ANGLE_MARGIN_DEG`,
+    :data:`KNEE_MARGIN_CM`) or, where the sensor's own frame broke the limit, no further out
+    than the sensor's: the child turned about the hinge, in the plane of the two segments (its
+    length kept, the child's child carried along), then a knee still too far back moved
+    forward. The parent joint never moves. (Turning the hinge's segments toward the observed
+    directions instead made the simulators' tracked knees worse, docs/correction.md.)
+
+    Parameters
+    ----------
+    corrected : ndarray of shape (20, 3)
+        The corrected frame in the body frame (facing +Z), cm; changed in place.
+    observed : ndarray of shape (20, 3)
+        The sensor's frame in the same body frame, cm.
+    present : ndarray of shape (20,) of bool
+        Joints the sensor reported; a hinge with a joint missing is left alone.
+
+    Returns
+    -------
+    ndarray of shape (4,) of bool
+        The hinges (in :data:`HINGE_CHAINS` order) that were moved.
+    """
+    moved = np.zeros(len(HINGE_CHAINS), dtype=np.bool_)
+    _limit_angles(
+        corrected,
+        np.ascontiguousarray(observed, dtype=np.float64),
+        np.ascontiguousarray(present, dtype=np.bool_),
+        moved,
+    )
+    return moved
+
+
+@njit(cache=True)
+def _deficits(
+    a: FloatArray, b: FloatArray, c: FloatArray, knee: bool
+) -> tuple[float, float]:  # pragma: no cover - compiled
+    """How far (degrees, cm) the hinge a–b–c is past the fold and the knee's backward limit
+    (negative: inside it), as :func:`~worker.correction.plausibility.joint_angle_violations`."""
+    u = a - b
+    v = c - b
+    nu = np.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
+    nv = np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    cos = (u[0] * v[0] + u[1] * v[1] + u[2] * v[2]) / max(nu * nv, 1e-9)
+    fold = MIN_INTERIOR_DEG - np.degrees(np.arccos(min(max(cos, -1.0), 1.0)))
+    back = -np.inf
+    if knee:
+        span = c[1] - a[1]
+        t = (b[1] - a[1]) / (span if abs(span) > 1e-6 else 1.0)
+        t = min(max(t, 0.0), 1.0)
+        line_z = a[2] + t * (c[2] - a[2])
+        back = line_z - b[2] - KNEE_BACK_CM
+    return fold, back
+
+
+@njit(cache=True)
+def _unit(x: FloatArray) -> tuple[FloatArray, float]:  # pragma: no cover - compiled
+    n = np.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2])
+    return x / max(n, 1e-9), n
+
+
+@njit(cache=True)
+def _least_move(
+    out: FloatArray,
+    a: int,
+    b: int,
+    c: int,
+    d: int,
+    knee: bool,
+    aim_fold: float,
+    aim_back: float,
+    v_obs: FloatArray,
+) -> None:  # pragma: no cover - compiled
+    """The least move into the limits: the child turned about the hinge, in the plane of the
+    two segments, to the aimed interior angle (its length kept, the child's child carried);
+    then a knee still too far back moved forward (+z) onto the aimed distance."""
+    fold, back = _deficits(out[a], out[b], out[c], knee)
+    if fold > aim_fold:
+        u, _ = _unit(out[a] - out[b])
+        v = out[c] - out[b]
+        lv = np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+        w = v - (v[0] * u[0] + v[1] * u[1] + v[2] * u[2]) * u
+        if np.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]) < 1e-6:
+            w = v_obs - (v_obs[0] * u[0] + v_obs[1] * u[1] + v_obs[2] * u[2]) * u
+        w, nw = _unit(w)
+        if nw > 1e-9:
+            angle = np.radians(MIN_INTERIOR_DEG - aim_fold)
+            child = out[b] + lv * (np.cos(angle) * u + np.sin(angle) * w)
+            out[d] += child - out[c]
+            out[c] = child
+        fold, back = _deficits(out[a], out[b], out[c], knee)
+    if knee and back > aim_back:
+        out[b, 2] += back - aim_back
+
+
+@njit(cache=True)
+def _limit_angles(
+    out: FloatArray, obs: FloatArray, present: NDArray[np.bool_], moved: NDArray[np.bool_]
+) -> None:  # pragma: no cover - compiled
+    for k in range(HINGE_CHAINS.shape[0]):
+        a, b, c, d = HINGE_CHAINS[k, 0], HINGE_CHAINS[k, 1], HINGE_CHAINS[k, 2], HINGE_CHAINS[k, 3]
+        if not (present[a] and present[b] and present[c]):
+            continue
+        knee = _KNEE_HINGE[k]
+        fold, back = _deficits(out[a], out[b], out[c], knee)
+        if fold <= 0.0 and back <= 0.0:
+            continue
+        fold_obs, back_obs = _deficits(obs[a], obs[b], obs[c], knee)
+        if fold <= max(fold_obs, 0.0) and back <= max(back_obs, 0.0):
+            continue  # no worse than the sensor's own frame
+        aim_fold = max(fold_obs, -ANGLE_MARGIN_DEG)
+        aim_back = max(back_obs, -KNEE_MARGIN_CM)
+        _least_move(out, a, b, c, d, knee, aim_fold, aim_back, obs[c] - obs[b])
+        moved[k] = True
 
 
 def legs_crossed(cm: FloatArray, present: NDArray[np.bool_], margin_cm: float) -> int:
@@ -872,9 +1035,34 @@ class PostureCorrector:
             # observation is good; the thesis's form uses the reliability.
             trust = r if self._inlier is None else self._inlier
             m_b = project_lengths(
-                m_b, target.lengths(), 1.0 - trust, self.settings.length_iterations
+                m_b,
+                target.lengths(),
+                1.0 - trust,
+                self.settings.length_iterations,
+                self.settings.length_mobility_floor,
             )
-        out_cm = from_body(m_b, yaw, root)[0]
+        if self.settings.angles_from_input:
+            limit_angles(m_b[0], body[0], present)
+        out_cm = self._do_no_harm(from_body(m_b, yaw, root)[0], cm, present, states, r)
+        self._history.append((out_cm, timestamp))
+        del self._history[:-2]
+        self._last_out_cm = out_cm
+        self._last_time = timestamp
+        reconstructed = missing | (r < self.settings.reliable)
+        confidence = joint_confidence(r * present, self._prior_sd)
+        return CorrectedFrame(
+            out_cm / CM_PER_M, reconstructed, r, "corrected", timestamp, confidence, unswapped
+        )
+
+    def _do_no_harm(
+        self,
+        out_cm: FloatArray,
+        cm: FloatArray,
+        present: NDArray[np.bool_],
+        states: NDArray[np.integer],
+        r: FloatArray,
+    ) -> FloatArray:
+        """The floor rule and the cap on well-tracked joints' moves, on a camera-space frame."""
         if self.settings.floor_from_input and present[FEET].any():
             lowest = float(cm[FEET[present[FEET]], 1].min())
             out_cm[FEET, 1] = np.maximum(out_cm[FEET, 1], lowest)
@@ -885,15 +1073,7 @@ class PostureCorrector:
             cap = self.settings.max_move_tracked_cm
             shrink = np.where(well & (size > cap), cap / np.maximum(size, 1e-9), 1.0)
             out_cm = cm + move * shrink[:, None]
-        self._history.append((out_cm, timestamp))
-        del self._history[:-2]
-        self._last_out_cm = out_cm
-        self._last_time = timestamp
-        reconstructed = missing | (r < self.settings.reliable)
-        confidence = joint_confidence(r * present, self._prior_sd)
-        return CorrectedFrame(
-            out_cm / CM_PER_M, reconstructed, r, "corrected", timestamp, confidence, unswapped
-        )
+        return out_cm
 
     def _residual(
         self,

@@ -21,20 +21,20 @@ from numpy.typing import NDArray
 
 from motion import skeleton
 from motion.clip import FloatArray
-from worker.correction.corrector import LEG_PAIRS, legs_swapped
+from worker.correction.corrector import (
+    HINGES,
+    KNEE_BACK_CM,
+    LEG_PAIRS,
+    MIN_INTERIOR_DEG,
+    legs_swapped,
+)
 from worker.correction.frames import to_body
 
-MIN_INTERIOR_DEG = 25.0
-KNEE_BACK_CM = 5.0
+# The joint limits (MIN_INTERIOR_DEG, KNEE_BACK_CM, HINGES) live in the corrector, whose
+# ``angles_from_input`` rule keeps the output inside them.
 FLOOR_TOLERANCE_CM = 3.0
 
 _I = skeleton.INDEX
-HINGES: tuple[tuple[int, int, int], ...] = tuple(
-    (_I[a + side], _I[b + side], _I[c + side])
-    for side in ("Left", "Right")
-    for a, b, c in (("Shoulder", "Elbow", "Wrist"), ("Hip", "Knee", "Ankle"))
-)
-"""(parent, hinge, child) joints of the elbows and knees."""
 _FEET = [_I[n] for n in ("FootLeft", "FootRight", "AnkleLeft", "AnkleRight")]
 
 
@@ -95,7 +95,9 @@ def crossed_legs(
 
 __all__ = [
     "HINGES",
+    "KNEE_BACK_CM",
     "LEG_PAIRS",
+    "MIN_INTERIOR_DEG",
     "crossed_legs",
     "floor_height",
     "floor_penetration",

@@ -309,3 +309,23 @@ def test_a_tracked_prior_floor_keeps_vetoed_tracked_joints_in_the_mixture(
         vetoed += int((a.reliability[tracked] < 0.5).sum())
         assert (plain._inlier[tracked & (a.reliability < 0.5)] < 1.0).all()
     assert vetoed > 0
+
+
+def test_a_lower_mobility_floor_moves_a_trusted_joint_less_in_the_length_projection() -> None:
+    from worker.correction.corrector import project_lengths
+
+    pose = skeleton.rest_pose()[None].astype(np.float64)  # cm
+    lengths = bone_lengths(pose)[0]
+    stretched = pose.copy()
+    elbow = skeleton.INDEX["ElbowLeft"]
+    stretched[0, elbow] += np.array([0.0, -10.0, 0.0])  # the untrusted elbow pulled away
+    mobility = np.zeros(skeleton.N_JOINTS)
+    mobility[elbow] = 1.0
+    shoulder = skeleton.INDEX["ShoulderLeft"]
+    moved = []
+    for floor in (0.05, 0.01):
+        out = project_lengths(stretched, lengths, mobility, 10, floor)
+        moved.append(float(np.linalg.norm(out[0, shoulder] - pose[0, shoulder])))
+    assert moved[1] < 0.5 * moved[0] and moved[0] > 0.05
+    default = project_lengths(stretched, lengths, mobility, 10)
+    np.testing.assert_array_equal(default, project_lengths(stretched, lengths, mobility, 10, 0.05))

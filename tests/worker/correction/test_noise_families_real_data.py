@@ -91,9 +91,9 @@ def test_real_recordings_checks_before_and_after(lofo: dict[str, Any]) -> None:
     assert real["recordings"] == 10 + 15
     std = real["bone_length_std_cm"]
     assert std["corrected"] <= 0.5 * std["kinect"], std
-    # No more joint-angle-limit violations (0.0365 → 0.0358) nor floor penetration (0.0213 →
-    # 0.0197) than the raw input. Jitter is not reduced (median 1.17 → 1.34, mean 3.07 → 3.13
-    # cm): not asserted.
+    # No more joint-angle-limit violations (0.0365 → 0.0332 with the joint-limit rule, 0.0385
+    # without it) nor floor penetration (→ 0.0200, the floor rule) than the raw input. Jitter
+    # is not reduced (median 1.17 → 1.31, mean 3.07 → 3.00 cm): not asserted.
     targets = real["targets"]
     assert targets["no_more_joint_angle_violations"], real["joint_angle_violation_share"]
     assert targets["no_more_floor_penetration"], real["floor_penetration_frame_share"]
