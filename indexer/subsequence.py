@@ -802,7 +802,10 @@ class StretchSearch:
 
         Scores come from ``known`` (rows, starts, lengths, scores of the stretches already
         compared) where it has them, the rest by one DTW batch: the same sets and scores
-        whether the search scanned every stretch or a first stage's pool (whole clips: empty).
+        whether the search scanned every stretch or a first stage's pool (whole clips: empty),
+        except that a score the batch finds above ``1 + max(plateau_within, consensus)`` times
+        every hit's it belongs to may be a lower bound above that (early abandoning), which
+        :meth:`settle` reads the same.
         """
         n = query.shape[0]
         hop = max(1, round(self.params.hop_s * self.fps))
@@ -849,8 +852,17 @@ class StretchSearch:
             _, once, back = np.unique(flat, return_index=True, return_inverse=True)
             ur, us, um = br[once], bs[once], bm[once]
             bins = self.facing_bins(ur, us, um, facing)
-            d = self.distances(query, ur, us, um, bins, steps, facing, still=still)
-            d = d[back.ravel()]
+            # only scores within the plateau's and the consensus's reach of a hit matter:
+            # above it DTW may stop early (the counts below are the same)
+            reach = 1.0 + max(self.params.plateau_within, self.params.consensus)
+            per = np.concatenate(
+                [np.full(k[0].size, reach * h.score) for h, k in zip(hits, keys, strict=True)]
+            )
+            limits = np.zeros(ur.shape[0])
+            np.maximum.at(limits, back.ravel(), per)
+            d = self.distances(query, ur, us, um, bins, steps, facing, still=still, limits=limits)[
+                back.ravel()
+            ]
             done = 0
             for _, _, out in grids:
                 miss = np.isnan(out)
@@ -920,9 +932,11 @@ class StretchSearch:
         facing: FacingQuery | None,
         *,
         still: bool = False,
+        limits: FloatArray | None = None,
     ) -> FloatArray:
         """Banded DTW of every stretch against the query turned to its facing bin; ``still``:
-        times the stretch's :meth:`stillness_weights`."""
+        times the stretch's :meth:`stillness_weights`; ``limits``: per stretch, a distance
+        above it may come back as a lower bound above it (early abandoning)."""
         if rows.shape[0] == 0:
             return np.zeros(0)
         bin_rad = math.radians(self.params.facing_bin_deg or 0.0)
@@ -936,6 +950,9 @@ class StretchSearch:
             turned = [steps.extend(t) for t in turned]
             weights = steps.step_weights(self.store.dims)
             basis = steps.basis
+        gain = self.stillness_weights(query, rows, starts, lengths) if still else None
+        if limits is not None and gain is not None:
+            limits = limits / gain  # the weight multiplies the DTW distance
         dist = stretch_dtw(
             np.stack([np.asarray(t, dtype=np.float64) for t in turned]),
             which.astype(np.int64).ravel(),
@@ -950,10 +967,9 @@ class StretchSearch:
             weights=weights,
             basis=basis,
             centring=self.centring(),
+            limits=limits,
         )
-        if still:
-            dist = dist * self.stillness_weights(query, rows, starts, lengths)
-        return dist
+        return dist if gain is None else dist * gain
 
     def refine(
         self,

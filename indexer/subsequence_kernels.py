@@ -56,8 +56,10 @@ def _stretches(
     sum_offsets: NDArray[np.int64],
     take_means: FloatArray,
     centre: FloatArray,
+    limits: FloatArray,
 ) -> FloatArray:  # pragma: no cover - jitted
-    """Distances of stretch i = (rows[i], starts[i], lengths[i]) to ``queries[which[i]]``.
+    """Distances of stretch i = (rows[i], starts[i], lengths[i]) to ``queries[which[i]]``
+    (above ``limits[i]``, when given, a lower bound above it).
 
     ``sums``: per row, the running sums of its codes (row r's frame f is at
     ``sum_offsets[r] + f``, one more line than frames); ``centre`` (dims, dims): s·M, empty
@@ -106,8 +108,9 @@ def _stretches(
                     for j in range(dims):
                         acc += part[f, j] * basis[j, e]
                     part[f, dims + e] = acc
+            limit = limits[i] if limits.shape[0] > 0 else _INF
             out[i] = shifted_band_dtw(
-                queries[which[i]], shift, part[:length], window, squared, weights, _INF, prev, cur
+                queries[which[i]], shift, part[:length], window, squared, weights, limit, prev, cur
             )
     return out
 
@@ -463,6 +466,7 @@ def stretch_dtw(
     weights: AnyFloats | None = None,
     basis: AnyFloats | None = None,
     centring: tuple[FloatArray, NDArray[np.int64], FloatArray, FloatArray] | None = None,
+    limits: AnyFloats | None = None,
 ) -> FloatArray:
     """Banded DTW from stacked queries to stretches, each stretch to its own query.
 
@@ -484,6 +488,9 @@ def stretch_dtw(
     centring : (sums, sum_offsets, means, centre), optional
         :func:`running_sums` of the store and ``s · M`` (dims, dims): centre each stretch's
         stance on its own (module docstring).
+    limits : ndarray of shape (s,), optional
+        Early abandoning: a stretch whose distance exceeds its limit may get a lower bound of
+        it that exceeds the limit instead (exact at or below it).
 
     Returns
     -------
@@ -515,8 +522,12 @@ def stretch_dtw(
         sums, sum_offsets, means, centre = _EMPTY, np.zeros(0, np.int64), _EMPTY, _EMPTY
     else:
         sums, sum_offsets, means, centre = centring
+    lim = np.zeros(0) if limits is None else np.ascontiguousarray(limits, dtype=np.float64)
+    if limits is not None and lim.shape != r.shape:
+        raise ValueError(f"limits must be ({r.shape[0]},), got {lim.shape}")
     out: FloatArray = _stretches(
         q, idx, flat, offsets, dims, r, s, n, max(0, int(window)), squared, w, b,
         sums, sum_offsets, means, np.ascontiguousarray(centre, dtype=np.float64),
+        np.minimum(lim, _INF),
     )  # fmt: skip
     return out

@@ -467,9 +467,19 @@ def test_a_neighbourhood_is_the_same_from_a_scan_or_from_a_pool(take: Take) -> N
     nothing = (empty, empty, empty, np.zeros(0))
     (none, again) = searcher.neighbourhoods(q, [hit, hit], nothing, None, facing)
     assert full[0].size > 10
-    for a, b, c in zip(full, none, again, strict=True):
-        np.testing.assert_allclose(a, b, rtol=1e-6)
-        np.testing.assert_allclose(a, c, rtol=1e-6)
+    for a, b, c in zip(full[:2], none[:2], again[:2], strict=True):
+        np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(a, c)
+    # scores within the plateau's and the consensus's reach are the scan's; DTW may stop early
+    # above it, and what comes back is still above it
+    p = searcher.params
+    reach = (1.0 + max(p.plateau_within, p.consensus)) * hit.score
+    near = full[2] <= reach
+    assert near.sum() > 1 and (~near).sum() > 0
+    for other in (none[2], again[2]):
+        np.testing.assert_allclose(other[near], full[2][near], rtol=1e-6)
+        assert (other[~near] > reach).all()
+        assert (other[~near] <= full[2][~near] * (1 + 1e-9)).all()
     ends = full[0] + full[1]
     assert ((full[0] < hit.start + hit.length) & (ends > hit.start)).all()
     assert ((full[0] == hit.start) & (full[1] == hit.length)).sum() == 1
