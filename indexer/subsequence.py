@@ -504,15 +504,18 @@ class StretchSearch:
         """The kernel's centring arguments, or None when stretches are not centred."""
         if not self.params.centre_stretches or self.centre is None:
             return None
+        return (*self.code_sums(), self.centre)
+
+    def code_sums(self) -> tuple[FloatArray, IntArray, FloatArray]:
+        """The store's :func:`running_sums` (sums, where each row's begin, row means), built
+        on first use."""
         if self._sums is None:
             self._sums = running_sums(self.store.flat, self.store.offsets, self.store.dims)
-        return (*self._sums, self.centre)
+        return self._sums
 
     def spread(self, rows: IntArray, starts: IntArray, lengths: IntArray) -> FloatArray:
         """σ² of every stretch: the total variance of its codes about their own mean."""
-        if self._sums is None:
-            self._sums = running_sums(self.store.flat, self.store.offsets, self.store.dims)
-        sums, sum_offsets, _ = self._sums
+        sums, sum_offsets, _ = self.code_sums()
         if self._square_sums is None:
             # running sums of the frames' squared norms, laid out as ``sums`` (one row at a
             # time: no float64 copy of the whole store)
@@ -613,9 +616,7 @@ class StretchSearch:
 
     def _build_stages(self, transform: FloatArray | None) -> tuple[SegmentStage, SegmentStage]:
         """The coarse and fine stages of the codes, or of the codes @ ``transform``."""
-        if self._sums is None:
-            self._sums = running_sums(self.store.flat, self.store.offsets, self.store.dims)
-        sums, sum_offsets, means = self._sums
+        sums, sum_offsets, means = self.code_sums()
         centring = self.centring()
         if centring is not None:
             centre = centring[3] if transform is None else centring[3] @ transform
